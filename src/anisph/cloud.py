@@ -1,0 +1,367 @@
+"""Particle clouds and their generators (lattice, jitter, smooth map).
+
+A :class:`ParticleCloud` is immutable: points (N, d), volumes (N,), a boundary mask, outward unit
+normals of the boundary particles and the mean spacing ``dx`` (h = eta dx everywhere in anisph).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .kernels import Kernel, get_kernel
+from .neighbours import neighbour_pairs
+
+DEFAULT_ETA = 2.0
+"""Default h / dx; also the smoothing length of Shepard volumes (METHOD §6, §9)."""
+
+
+def _readonly(a: NDArray[Any]) -> NDArray[Any]:
+    a.flags.writeable = False
+    return a
+
+
+class ParticleCloud:
+    """An immutable set of particles.
+
+    Parameters
+    ----------
+    points : (N, d) array_like, d in 1..3
+        Particle positions (float64, finite, pairwise distinct).
+    volumes : (N,) array_like, optional
+        Particle volumes V_I > 0. ``None`` gives Shepard volumes V_I = 1 / sum_J W_IJ
+        (J = I included) with the cubic kernel at h = 2.0 dx (METHOD §6).
+    boundary : (N,) bool array_like, optional
+        True for particles on the domain boundary (Dirichlet/Neumann rows). Default: none.
+    spacing : float, optional
+        Mean particle spacing dx. ``None``: mean(V)^(1/d) if volumes are given, else the
+        bounding-box volume per particle to the power 1/d (median nearest-neighbour distance for
+        a flat cloud).
+    normals : (N, d) array_like, optional
+        Outward unit normals of boundary particles (rows of interior particles are ignored and
+        stored as zeros).
+    fields : mapping of name -> (N, ...) array, optional
+        Extra per-particle data carried with the cloud (for instance read from a file).
+    """
+
+    __slots__ = ("_points", "_volumes", "_boundary", "_normals", "_spacing", "_fields", "volume_method")
+
+    def __init__(
+        self,
+        points: ArrayLike,
+        volumes: ArrayLike | None = None,
+        boundary: ArrayLike | None = None,
+        spacing: float | None = None,
+        normals: ArrayLike | None = None,
+        fields: Mapping[str, ArrayLike] | None = None,
+    ) -> None:
+        pts = _validate_points(points)
+        n, dim = pts.shape
+        object.__setattr__(self, "_points", _readonly(pts))
+
+        if boundary is None:
+            bnd = np.zeros(n, dtype=bool)
+        else:
+            bnd = np.asarray(boundary)
+            if bnd.shape != (n,):
+                raise ValueError(f"boundary must have shape ({n},), got {bnd.shape}")
+            if bnd.dtype != bool:
+                if not np.isin(bnd, (0, 1)).all():
+                    raise ValueError("boundary must be a boolean mask (or 0/1 values)")
+                bnd = bnd.astype(bool)
+            bnd = bnd.copy()
+        object.__setattr__(self, "_boundary", _readonly(bnd))
+
+        object.__setattr__(self, "_normals", None if normals is None else _readonly(_validate_normals(normals, bnd, dim)))
+
+        if volumes is not None:
+            vol = np.array(volumes, dtype=np.float64)
+            if vol.shape != (n,):
+                raise ValueError(f"volumes must have shape ({n},), got {vol.shape}")
+            if not np.isfinite(vol).all():
+                raise ValueError(f"volumes must be finite; particle {int(np.argmin(np.isfinite(vol)))} is not")
+            if (vol <= 0).any():
+                k = int(np.argmax(vol <= 0))
+                raise ValueError(f"volumes must be positive; particle {k} has volume {vol[k]}")
+        else:
+            vol = None
+
+        if spacing is None:
+            dx = float(np.mean(vol)) ** (1.0 / dim) if vol is not None else _estimate_spacing(pts)
+        else:
+            dx = float(spacing)
+            if not (dx > 0 and math.isfinite(dx)):
+                raise ValueError(f"spacing must be positive and finite, got {spacing}")
+        object.__setattr__(self, "_spacing", dx)
+
+        if vol is None:
+            vol = shepard_volumes(pts, dx * DEFAULT_ETA, "cubic")
+            method = f"shepard(eta={DEFAULT_ETA}, cubic)"
+        else:
+            method = "given"
+        object.__setattr__(self, "_volumes", _readonly(vol))
+        object.__setattr__(self, "volume_method", method)
+
+        flds: dict[str, NDArray[Any]] = {}
+        for name, value in (fields or {}).items():
+            arr = np.array(value)
+            if arr.ndim == 0 or arr.shape[0] != n:
+                raise ValueError(f"fields[{name!r}] must have {n} rows, got shape {arr.shape}")
+            flds[str(name)] = _readonly(arr)
+        object.__setattr__(self, "_fields", flds)
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError("ParticleCloud is immutable; build a new one")
+
+    def __repr__(self) -> str:
+        return (
+            f"ParticleCloud(n={self.n}, dim={self.dim}, boundary={int(self.boundary.sum())}, "
+            f"spacing={self.spacing:.4g}, volumes={self.volume_method})"
+        )
+
+    @property
+    def points(self) -> NDArray[np.float64]:
+        return self._points
+
+    @property
+    def volumes(self) -> NDArray[np.float64]:
+        return self._volumes
+
+    @property
+    def boundary(self) -> NDArray[np.bool_]:
+        return self._boundary
+
+    @property
+    def normals(self) -> NDArray[np.float64] | None:
+        return self._normals
+
+    @property
+    def spacing(self) -> float:
+        return self._spacing
+
+    @property
+    def fields(self) -> Mapping[str, NDArray[Any]]:
+        return dict(self._fields)
+
+    @property
+    def n(self) -> int:
+        return self._points.shape[0]
+
+    @property
+    def dim(self) -> int:
+        return self._points.shape[1]
+
+    @property
+    def interior(self) -> NDArray[np.bool_]:
+        return ~self._boundary
+
+    def __len__(self) -> int:
+        return self.n
+
+    def replace(self, **changes: Any) -> "ParticleCloud":
+        """A new cloud with some attributes replaced (``points``, ``volumes``, ``boundary``, ...)."""
+        args = {
+            "points": self._points,
+            "volumes": self._volumes,
+            "boundary": self._boundary,
+            "spacing": self._spacing,
+            "normals": self._normals,
+            "fields": self._fields,
+        }
+        unknown = set(changes) - set(args)
+        if unknown:
+            raise TypeError(f"replace() got unknown attributes {sorted(unknown)}")
+        args.update(changes)
+        return ParticleCloud(**args)
+
+    def with_shepard_volumes(self, eta: float = DEFAULT_ETA, kernel: str | Kernel = "cubic") -> "ParticleCloud":
+        """The same cloud with V_I = 1 / sum_J W_IJ (J = I included) at h = eta dx."""
+        vol = shepard_volumes(self._points, eta * self._spacing, kernel)
+        new = self.replace(volumes=vol)
+        name = kernel if isinstance(kernel, str) else kernel.name
+        object.__setattr__(new, "volume_method", f"shepard(eta={eta}, {name})")
+        return new
+
+
+def _validate_points(points: ArrayLike) -> NDArray[np.float64]:
+    try:
+        pts = np.array(points, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"points must be a numeric (N, d) array: {exc}") from None
+    if pts.ndim == 1 and pts.size:
+        pts = pts[:, None]
+    if pts.ndim != 2:
+        raise ValueError(f"points must be an (N, d) array, got shape {pts.shape}")
+    if pts.shape[0] == 0:
+        raise ValueError("points: the cloud is empty")
+    if pts.shape[1] not in (1, 2, 3):
+        raise ValueError(f"points must have d = 1, 2 or 3 columns, got {pts.shape[1]}")
+    bad = ~np.isfinite(pts).all(axis=1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise ValueError(f"points must be finite; particle {k} is {pts[k].tolist()}")
+    if pts.shape[0] > 1:
+        order = np.lexsort(pts.T[::-1])
+        srt = pts[order]
+        same = (srt[1:] == srt[:-1]).all(axis=1)
+        if same.any():
+            k = int(np.argmax(same))
+            a, b = sorted((int(order[k]), int(order[k + 1])))
+            raise ValueError(f"points: particles {a} and {b} are duplicates at {pts[a].tolist()}")
+    return pts
+
+
+def _validate_normals(normals: ArrayLike, boundary: NDArray[np.bool_], dim: int) -> NDArray[np.float64]:
+    nrm = np.array(normals, dtype=np.float64)
+    n = boundary.shape[0]
+    if nrm.shape != (n, dim):
+        raise ValueError(f"normals must have shape ({n}, {dim}), got {nrm.shape}")
+    nrm[~boundary] = 0.0
+    nb = nrm[boundary]
+    if not np.isfinite(nb).all():
+        raise ValueError("normals of boundary particles must be finite")
+    length = np.linalg.norm(nb, axis=1)
+    if nb.size and np.abs(length - 1.0).max() > 1e-8:
+        k = int(np.flatnonzero(boundary)[np.argmax(np.abs(length - 1.0))])
+        raise ValueError(f"normals must be unit vectors; boundary particle {k} has |n| = {np.linalg.norm(nrm[k]):.6g}")
+    return nrm
+
+
+def _estimate_spacing(pts: NDArray[np.float64]) -> float:
+    n, dim = pts.shape
+    if n == 1:
+        raise ValueError("spacing cannot be estimated for a single particle; pass spacing=")
+    extent = pts.max(axis=0) - pts.min(axis=0)
+    if (extent > 0).all():
+        return float(np.prod(extent) / n) ** (1.0 / dim)
+    from scipy.spatial import cKDTree
+
+    dist, _ = cKDTree(pts).query(pts, k=2)
+    return float(np.median(dist[:, 1]))
+
+
+def shepard_volumes(points: ArrayLike, h: float, kernel: str | Kernel = "cubic") -> NDArray[np.float64]:
+    """Shepard volumes: V_I = 1 / sum_J W(r_IJ, h), the sum including J = I.
+
+    Parameters
+    ----------
+    points : (N, d) array
+    h : float
+        Smoothing length (support 2h).
+    kernel : kernel name or instance
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    ker = get_kernel(kernel, pts.shape[1])
+    pairs = neighbour_pairs(pts, ker.support * h)
+    total = np.bincount(pairs.i, weights=ker.value(pairs.r, h), minlength=pts.shape[0])
+    total += ker.value(0.0, h)
+    return 1.0 / total
+
+
+def lattice(
+    shape: Sequence[int],
+    lower: Sequence[float] | None = None,
+    upper: Sequence[float] | None = None,
+) -> ParticleCloud:
+    """A Cartesian lattice of prod(shape) particles on the box [lower, upper], faces included.
+
+    Boundary particles lie on the faces with outward normals (edges and corners: the normalised
+    sum of the face normals). Volumes are the exact cell volumes prod_k dx_k, halved per face the
+    particle lies on. ``spacing`` is the geometric mean (prod_k dx_k)^(1/d).
+
+    Parameters
+    ----------
+    shape : sequence of int (>= 2 each), length d in 1..3
+    lower, upper : sequence of float, optional
+        Box corners; default the unit box.
+    """
+    shape = tuple(shape) if isinstance(shape, (tuple, list)) else (shape,)
+    dim = len(shape)
+    if dim not in (1, 2, 3):
+        raise ValueError(f"shape must have 1, 2 or 3 entries, got {shape}")
+    for s in shape:
+        if not isinstance(s, (int, np.integer)) or isinstance(s, bool) or s < 2:
+            raise ValueError(f"shape entries must be integers >= 2, got {shape}")
+    lo = np.zeros(dim) if lower is None else np.asarray(lower, dtype=np.float64)
+    hi = np.ones(dim) if upper is None else np.asarray(upper, dtype=np.float64)
+    if lo.shape != (dim,) or hi.shape != (dim,):
+        raise ValueError(f"lower and upper must have {dim} entries each")
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all() and (hi > lo).all()):
+        raise ValueError(f"upper must exceed lower on every axis, got lower={lo.tolist()}, upper={hi.tolist()}")
+
+    axes = [np.linspace(lo[k], hi[k], shape[k]) for k in range(dim)]
+    grids = np.meshgrid(*axes, indexing="ij")
+    pts = np.stack([g.ravel() for g in grids], axis=1)
+    idx = np.stack([g.ravel() for g in np.meshgrid(*[np.arange(s) for s in shape], indexing="ij")], axis=1)
+    at_low = idx == 0
+    at_high = idx == np.asarray(shape) - 1
+    normals = at_high.astype(np.float64) - at_low.astype(np.float64)
+    boundary = (at_low | at_high).any(axis=1)
+    length = np.linalg.norm(normals, axis=1)
+    normals[boundary] /= length[boundary, None]
+
+    steps = (hi - lo) / (np.asarray(shape) - 1)
+    faces = (at_low | at_high).sum(axis=1)
+    volumes = np.prod(steps) * 0.5**faces
+    spacing = float(np.prod(steps)) ** (1.0 / dim)
+    return ParticleCloud(pts, volumes=volumes, boundary=boundary, spacing=spacing, normals=normals)
+
+
+def jitter(cloud: ParticleCloud, amplitude: float, seed: int | None = 0) -> ParticleCloud:
+    """Move interior particles by U(-a, a) dx per axis; boundary particles stay.
+
+    The result carries Shepard volumes (eta = 2.0, cubic kernel), the same boundary, normals and
+    spacing. The same ``seed`` gives the same cloud.
+
+    Parameters
+    ----------
+    cloud : ParticleCloud
+    amplitude : float in [0, 0.5)
+        a, in units of dx; below 0.5 lattice neighbours cannot swap or coincide.
+    seed : int or None
+    """
+    a = float(amplitude)
+    if not (0.0 <= a < 0.5):
+        raise ValueError(f"amplitude must lie in [0, 0.5), got {amplitude}")
+    rng = np.random.default_rng(seed)
+    pts = cloud.points.copy()
+    inner = cloud.interior
+    pts[inner] += rng.uniform(-a, a, size=(int(inner.sum()), cloud.dim)) * cloud.spacing
+    moved = ParticleCloud(pts, boundary=cloud.boundary, spacing=cloud.spacing, normals=cloud.normals, fields=cloud._fields)
+    return moved
+
+
+def smooth_map_bound(dim: int) -> float:
+    """Largest |a| for which :func:`smooth_map` is a bijection: 1/(2 pi) in 1D/2D, sqrt(3)/(4 pi) in 3D.
+
+    The Jacobian is I + 2 pi a 1 v^T with v_k = cos(2 pi x_k) prod_(l != k) sin(2 pi x_l), so
+    det = 1 + 2 pi a sum_k v_k, and max |sum_k v_k| is 1 (d <= 2) or 2/sqrt(3) (d = 3).
+    """
+    return 1.0 / (2.0 * math.pi) if dim <= 2 else math.sqrt(3.0) / (4.0 * math.pi)
+
+
+def smooth_map(cloud: ParticleCloud, amplitude: float) -> ParticleCloud:
+    """Smooth distortion x_k -> x_k + a L_k prod_l sin(2 pi s_l), s = (x - lower) / L in the bounding box.
+
+    Every axis is displaced by the same product, which vanishes on the faces, so the box maps
+    onto itself; it is a bijection for |a| < :func:`smooth_map_bound` (refused otherwise). The
+    result carries Shepard volumes (eta = 2.0, cubic kernel).
+    """
+    a = float(amplitude)
+    bound = smooth_map_bound(cloud.dim)
+    if not (abs(a) < bound):
+        raise ValueError(f"amplitude must satisfy |a| < {bound:.6f} in {cloud.dim}D (bijection bound), got {amplitude}")
+    lo = cloud.points.min(axis=0)
+    ext = cloud.points.max(axis=0) - lo
+    if (ext <= 0).any():
+        raise ValueError("smooth_map needs a cloud with a positive extent on every axis")
+    s = (cloud.points - lo) / ext
+    bump = np.prod(np.sin(2.0 * math.pi * s), axis=1)
+    # sin(2 pi) is -2.4e-16, not 0: pin particles on the faces exactly.
+    bump[((s <= 1e-14) | (s >= 1.0 - 1e-14)).any(axis=1)] = 0.0
+    pts = cloud.points + a * ext[None, :] * bump[:, None]
+    return ParticleCloud(pts, boundary=cloud.boundary, spacing=cloud.spacing, normals=cloud.normals, fields=cloud._fields)

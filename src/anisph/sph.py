@@ -1,0 +1,257 @@
+"""SPH approximations on a particle cloud: sums, moments, corrected gradient and divergence.
+
+Conventions (METHOD §2, §4): x_IJ = r_J - r_I, g_IJ = grad_{r_I} W(|r_I - r_J|, h) = F_IJ x_IJ with
+F_IJ = -W'(r_IJ) / r_IJ >= 0; correction matrix C_I = sum_J V_J x_IJ (x) g_IJ; corrected kernel
+gradient g~_IJ = C_I^{-T} g_IJ, so that sum_J V_J x_IJ (x) g~_IJ = I exactly.
+
+:class:`Geometry` computes each of these once per (cloud, eta, kernel) and caches it, so that
+several schemes (and the flux reconstruction) share the pair search and the gradient.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import ArrayLike, NDArray
+
+from .assembly import StencilPattern, row_sums, vector_difference_matrices
+from .cloud import DEFAULT_ETA, ParticleCloud
+from .kernels import Kernel, get_kernel
+from .neighbours import Pairs, neighbour_pairs
+
+RCOND_MIN = 1e-8
+"""Smallest accepted reciprocal 1-norm condition number of a correction matrix C_I."""
+
+
+def _check_eta(eta: float) -> float:
+    eta = float(eta)
+    if not (eta > 0 and np.isfinite(eta)):
+        raise ValueError(f"eta (h / dx) must be positive and finite, got {eta}")
+    return eta
+
+
+def batched_inverse(c: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Inverses and reciprocal 1-norm condition numbers of a stack of (d, d) matrices, d <= 3.
+
+    Closed-form adjugate / determinant; singular matrices get rcond = 0 and a NaN inverse.
+    """
+    d = c.shape[-1]
+    if d == 1:
+        det = c[:, 0, 0].copy()
+        adj = np.ones_like(c)
+    elif d == 2:
+        det = c[:, 0, 0] * c[:, 1, 1] - c[:, 0, 1] * c[:, 1, 0]
+        adj = np.empty_like(c)
+        adj[:, 0, 0] = c[:, 1, 1]
+        adj[:, 1, 1] = c[:, 0, 0]
+        adj[:, 0, 1] = -c[:, 0, 1]
+        adj[:, 1, 0] = -c[:, 1, 0]
+    else:
+        adj = np.empty_like(c)
+        for a in range(3):
+            for b in range(3):
+                r0, r1 = [k for k in range(3) if k != b]
+                c0, c1 = [k for k in range(3) if k != a]
+                minor = c[:, r0, c0] * c[:, r1, c1] - c[:, r0, c1] * c[:, r1, c0]
+                adj[:, a, b] = (-1) ** (a + b) * minor
+        det = np.einsum("nk,nk->n", c[:, 0, :], adj[:, :, 0])
+    ok = np.abs(det) > 0
+    inv = np.full_like(c, np.nan)
+    inv[ok] = adj[ok] / det[ok, None, None]
+    norm = np.abs(c).sum(axis=1).max(axis=1)
+    inorm = np.abs(inv).sum(axis=1).max(axis=1)
+    rcond = np.zeros(len(c))
+    good = ok & (norm > 0)
+    rcond[good] = 1.0 / (norm[good] * inorm[good])
+    return inv, rcond
+
+
+class Geometry:
+    """Pairs, kernel sums and corrected gradients of one cloud at h = eta dx, computed once.
+
+    Parameters
+    ----------
+    cloud : ParticleCloud
+    eta : float
+        h / dx (the smoothing length in units of the spacing; the support radius is 2h).
+    kernel : "cubic", "wendland" or a Kernel instance
+    """
+
+    def __init__(self, cloud: ParticleCloud, eta: float = DEFAULT_ETA, kernel: str | Kernel = "cubic") -> None:
+        if not isinstance(cloud, ParticleCloud):
+            raise TypeError(f"cloud must be a ParticleCloud, got {type(cloud).__name__}")
+        self.cloud = cloud
+        self.eta = _check_eta(eta)
+        self.kernel = get_kernel(kernel, cloud.dim)
+        self.h = self.eta * cloud.spacing
+
+    def __repr__(self) -> str:
+        return f"Geometry(n={self.cloud.n}, dim={self.dim}, eta={self.eta}, kernel={self.kernel.name})"
+
+    @property
+    def dim(self) -> int:
+        return self.cloud.dim
+
+    @property
+    def n(self) -> int:
+        return self.cloud.n
+
+    @cached_property
+    def pairs(self) -> Pairs:
+        """Ordered neighbour pairs with r_IJ < 2h."""
+        return neighbour_pairs(self.cloud.points, self.kernel.support * self.h)
+
+    @cached_property
+    def pattern(self) -> StencilPattern:
+        """CSR pattern of the pairs plus the diagonal."""
+        return StencilPattern.from_pairs(self.pairs)
+
+    @cached_property
+    def w(self) -> NDArray[np.float64]:
+        """Kernel value W_IJ per pair."""
+        return self.kernel.value(self.pairs.r, self.h)
+
+    @cached_property
+    def f(self) -> NDArray[np.float64]:
+        """F_IJ = -W'(r_IJ) / r_IJ >= 0 per pair."""
+        return self.kernel.gradient_factor(self.pairs.r, self.h)
+
+    @cached_property
+    def vj(self) -> NDArray[np.float64]:
+        """V_J per pair."""
+        return self.cloud.volumes[self.pairs.j]
+
+    @cached_property
+    def vf(self) -> NDArray[np.float64]:
+        """V_J F_IJ per pair: the weight of every kernel-sum Laplacian."""
+        return self.vj * self.f
+
+    def shepard(self) -> NDArray[np.float64]:
+        """Shepard sum S_I = sum_J V_J W_IJ, J = I included (1 in the continuum interior)."""
+        w0 = float(self.kernel.value(0.0, self.h))
+        return row_sums(self.pairs, self.vj * self.w) + self.cloud.volumes * w0
+
+    def interpolate(self, values: ArrayLike) -> NDArray[np.float64]:
+        """SPH interpolation <A>_I = sum_J A_J W_IJ V_J, J = I included (talk eq. 3)."""
+        a = self._per_particle(values, "values")
+        w0 = float(self.kernel.value(0.0, self.h))
+        pair = (self.vj * self.w).reshape((-1,) + (1,) * (a.ndim - 1)) * a[self.pairs.j]
+        self_term = (self.cloud.volumes * w0).reshape((-1,) + (1,) * (a.ndim - 1)) * a
+        return row_sums(self.pairs, pair) + self_term
+
+    @cached_property
+    def first_moment(self) -> NDArray[np.float64]:
+        """N_I = sum_J V_J F_IJ x_IJ, (N, d); 0 in the continuum interior."""
+        return row_sums(self.pairs, self.vf[:, None] * self.pairs.x)
+
+    @cached_property
+    def gamma(self) -> NDArray[np.float64]:
+        """Gamma_I = sum_J V_J F_IJ x_IJ (x) x_IJ, (N, d, d); I in the continuum interior."""
+        x = self.pairs.x
+        d = self.dim
+        out = np.empty((self.n, d, d))
+        for a in range(d):
+            for b in range(a, d):
+                out[:, a, b] = row_sums(self.pairs, self.vf * x[:, a] * x[:, b])
+                out[:, b, a] = out[:, a, b]
+        return out
+
+    @cached_property
+    def correction(self) -> NDArray[np.float64]:
+        """C_I = sum_J V_J x_IJ (x) g_IJ, (N, d, d). Equal to Gamma_I for the radial kernels here."""
+        return self.gamma
+
+    @cached_property
+    def correction_inverse(self) -> NDArray[np.float64]:
+        """C_I^{-1}, (N, d, d); raises ValueError for particles with rcond(C_I) < RCOND_MIN."""
+        inv, rcond = batched_inverse(self.correction)
+        bad = np.flatnonzero(~(rcond >= RCOND_MIN))
+        if bad.size:
+            k = int(bad[0])
+            counts = self.pairs.counts
+            raise ValueError(
+                f"cloud: {bad.size} particle(s) have a singular or ill-conditioned correction matrix "
+                f"(rcond < {RCOND_MIN:g}); first: particle {k} at {self.cloud.points[k].tolist()} with "
+                f"{int(counts[k])} neighbours within 2h = {self.kernel.support * self.h:.4g} "
+                f"(rcond = {rcond[k]:.3g}); indices {bad[:10].tolist()}{' ...' if bad.size > 10 else ''}. "
+                "Increase eta or check the cloud for isolated or collinear particles."
+            )
+        return inv
+
+    @cached_property
+    def corrected_gradient(self) -> NDArray[np.float64]:
+        """g~_IJ = C_I^{-T} g_IJ with g_IJ = F_IJ x_IJ, (P, d)."""
+        cinv = self.correction_inverse
+        i = self.pairs.i
+        x = self.pairs.x
+        d = self.dim
+        out = np.zeros((len(i), d))
+        for a in range(d):
+            for b in range(d):
+                out[:, a] += cinv[:, b, a][i] * x[:, b]
+            out[:, a] *= self.f
+        return out
+
+    @cached_property
+    def gradient_weights(self) -> NDArray[np.float64]:
+        """V_J g~_IJ, (P, d): <grad p>_I = sum_J V_J (p_J - p_I) g~_IJ."""
+        return self.vj[:, None] * self.corrected_gradient
+
+    @cached_property
+    def _grad_div(self) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+        return vector_difference_matrices(self.pattern, self.pairs, self.gradient_weights)
+
+    @property
+    def gradient_matrix(self) -> sp.csr_matrix:
+        """Corrected gradient G, CSR (N d, N), rows I d + a: exact for linear p."""
+        return self._grad_div[0]
+
+    @property
+    def divergence_matrix(self) -> sp.csr_matrix:
+        """Corrected divergence D, CSR (N, N d), columns J d + a: exact for linear vector fields."""
+        return self._grad_div[1]
+
+    def gradient(self, values: ArrayLike) -> NDArray[np.float64]:
+        """<grad p>_I = sum_J V_J (p_J - p_I) g~_IJ for p (N,), or for each column of p (N, k) -> (N, k, d)."""
+        p = self._per_particle(values, "values")
+        dp = p[self.pairs.j] - p[self.pairs.i]
+        wts = self.gradient_weights
+        if p.ndim == 1:
+            return row_sums(self.pairs, wts * dp[:, None])
+        return row_sums(self.pairs, dp[:, :, None] * wts[:, None, :])
+
+    def divergence(self, values: ArrayLike) -> NDArray[np.float64]:
+        """<div q>_I = sum_J V_J (q_J - q_I) . g~_IJ for q (N, d)."""
+        q = self._per_particle(values, "values")
+        if q.shape[1:] != (self.dim,):
+            raise ValueError(f"values must have shape ({self.n}, {self.dim}), got {q.shape}")
+        dq = q[self.pairs.j] - q[self.pairs.i]
+        return row_sums(self.pairs, np.einsum("pk,pk->p", dq, self.gradient_weights))
+
+    def tensor_divergence(self, tensors: ArrayLike) -> NDArray[np.float64]:
+        """(div M)_a = sum_b <d_b M_ab>_I from the corrected divergence of the rows of M (N, d, d)."""
+        m = self._per_particle(tensors, "tensors")
+        if m.shape[1:] != (self.dim, self.dim):
+            raise ValueError(f"tensors must have shape ({self.n}, {self.dim}, {self.dim}), got {m.shape}")
+        dm = m[self.pairs.j] - m[self.pairs.i]
+        return row_sums(self.pairs, np.einsum("pab,pb->pa", dm, self.gradient_weights))
+
+    def _per_particle(self, values: ArrayLike, name: str) -> NDArray[np.float64]:
+        a = np.asarray(values, dtype=np.float64)
+        if a.ndim == 0 or a.shape[0] != self.n:
+            raise ValueError(f"{name} must have {self.n} rows (one per particle), got shape {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"{name} must be finite")
+        return a
+
+
+def gradient_matrix(cloud: ParticleCloud, eta: float = DEFAULT_ETA, kernel: str | Kernel = "cubic") -> sp.csr_matrix:
+    """Corrected SPH gradient: (G p)_(I d + a) = sum_J V_J (p_J - p_I) (C_I^{-T} g_IJ)_a, CSR (N d, N)."""
+    return Geometry(cloud, eta, kernel).gradient_matrix
+
+
+def divergence_matrix(cloud: ParticleCloud, eta: float = DEFAULT_ETA, kernel: str | Kernel = "cubic") -> sp.csr_matrix:
+    """Corrected SPH divergence: (D q)_I = sum_J V_J (q_J - q_I) . C_I^{-T} g_IJ, CSR (N, N d)."""
+    return Geometry(cloud, eta, kernel).divergence_matrix
