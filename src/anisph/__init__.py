@@ -4,6 +4,11 @@ from importlib.metadata import PackageNotFoundError, version
 
 from . import kernels, sph
 from .cloud import ParticleCloud, jitter, lattice, shepard_volumes, smooth_map
+from .exceptions import AnisphWarning, SolverError
+from .operators import SCHEMES, assemble
+from .problem import Problem
+from .solution import Solution, errors
+from .solve import solve
 from .sph import Geometry
 from .tensors import TensorField
 
@@ -13,14 +18,22 @@ except PackageNotFoundError:  # running from a source tree without installation
     __version__ = "0.0.0+unknown"
 
 __all__ = [
+    "SCHEMES",
+    "AnisphWarning",
     "Geometry",
     "ParticleCloud",
+    "Problem",
+    "Solution",
+    "SolverError",
     "TensorField",
     "__version__",
+    "assemble",
+    "errors",
     "jitter",
     "kernels",
     "lattice",
     "shepard_volumes",
     "smooth_map",
+    "solve",
     "sph",
 ]

@@ -266,6 +266,7 @@ def lattice(
     shape: Sequence[int],
     lower: Sequence[float] | None = None,
     upper: Sequence[float] | None = None,
+    ghost_layers: int = 0,
 ) -> ParticleCloud:
     """A Cartesian lattice of prod(shape) particles on the box [lower, upper], faces included.
 
@@ -273,11 +274,17 @@ def lattice(
     sum of the face normals). Volumes are the exact cell volumes prod_k dx_k, halved per face the
     particle lies on. ``spacing`` is the geometric mean (prod_k dx_k)^(1/d).
 
+    With ``ghost_layers = k > 0`` the lattice is extended by k layers outside the box; those ghost
+    particles form the cloud's boundary (Dirichlet values from a function known outside the box,
+    METHOD §6), the box's faces become interior particles, every volume is the full cell volume,
+    and no normals are set. Choose k >= 2 eta so that the band covers the support 2h.
+
     Parameters
     ----------
     shape : sequence of int (>= 2 each), length d in 1..3
     lower, upper : sequence of float, optional
         Box corners; default the unit box.
+    ghost_layers : int, optional
     """
     shape = tuple(shape) if isinstance(shape, (tuple, list)) else (shape,)
     dim = len(shape)
@@ -293,21 +300,31 @@ def lattice(
     if not (np.isfinite(lo).all() and np.isfinite(hi).all() and (hi > lo).all()):
         raise ValueError(f"upper must exceed lower on every axis, got lower={lo.tolist()}, upper={hi.tolist()}")
 
-    axes = [np.linspace(lo[k], hi[k], shape[k]) for k in range(dim)]
+    if not isinstance(ghost_layers, (int, np.integer)) or isinstance(ghost_layers, bool) or ghost_layers < 0:
+        raise ValueError(f"ghost_layers must be a non-negative integer, got {ghost_layers!r}")
+    g = int(ghost_layers)
+    steps = (hi - lo) / (np.asarray(shape) - 1)
+    spacing = float(np.prod(steps)) ** (1.0 / dim)
+    out = np.arange(1, g + 1)
+    axes = [
+        np.concatenate([lo[k] - steps[k] * out[::-1], np.linspace(lo[k], hi[k], shape[k]), hi[k] + steps[k] * out])
+        for k in range(dim)
+    ]
     grids = np.meshgrid(*axes, indexing="ij")
-    pts = np.stack([g.ravel() for g in grids], axis=1)
-    idx = np.stack([g.ravel() for g in np.meshgrid(*[np.arange(s) for s in shape], indexing="ij")], axis=1)
+    pts = np.stack([gr.ravel() for gr in grids], axis=1)
+    idx = np.stack([gr.ravel() for gr in np.meshgrid(*[np.arange(-g, s + g) for s in shape], indexing="ij")], axis=1)
+    if g:
+        ghost = ((idx < 0) | (idx > np.asarray(shape) - 1)).any(axis=1)
+        volumes = np.full(len(pts), float(np.prod(steps)))
+        return ParticleCloud(pts, volumes=volumes, boundary=ghost, spacing=spacing)
     at_low = idx == 0
     at_high = idx == np.asarray(shape) - 1
     normals = at_high.astype(np.float64) - at_low.astype(np.float64)
     boundary = (at_low | at_high).any(axis=1)
     length = np.linalg.norm(normals, axis=1)
     normals[boundary] /= length[boundary, None]
-
-    steps = (hi - lo) / (np.asarray(shape) - 1)
     faces = (at_low | at_high).sum(axis=1)
     volumes = np.prod(steps) * 0.5**faces
-    spacing = float(np.prod(steps)) ** (1.0 / dim)
     return ParticleCloud(pts, volumes=volumes, boundary=boundary, spacing=spacing, normals=normals)
 
 

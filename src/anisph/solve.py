@@ -1,0 +1,187 @@
+"""From a :class:`Problem` to a :class:`Solution`: pairs, scheme, boundary rows, linear solve, flux.
+
+System rows (METHOD §6):
+
+- unknown particles: -(L_h p)_I = g_I with the chosen scheme;
+- Dirichlet particles: identity rows p_I = p_D(r_I);
+- Neumann particles: the flux balance u_h . n_I = -(M_I <grad p>_I) . n_I = q_N(r_I), with the same
+  gradient reconstruction as the flux (``flux="quadratic"``: exact for quadratic p, so the condition
+  is imposed to O(h^2); ``flux="sph"``: the corrected gradient, O(h));
+- pure Neumann problems: the constant is fixed by the zero-mean constraint sum_I V_I p_I = 0 through a
+  Lagrange multiplier lambda that adds a uniform source to the unknown rows. lambda measures the
+  incompatibility of the data; beyond ``neumann_tol`` (relative to the size of g and q_N) the problem
+  is refused.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from .assembly import vector_difference_matrices
+from .cloud import DEFAULT_ETA
+from .kernels import Kernel
+from .operators import DEFAULT_SCHEME, scheme_module
+from .problem import Problem
+from .reconstruction import gradient_weights
+from .solution import Solution
+from .solvers import solve_linear
+from .sph import Geometry
+
+
+def flux_operator(geometry: Geometry, mobility: NDArray[np.float64], method: str = "quadratic") -> sp.csr_matrix:
+    """Flux matrix F (N d, N): (F p)_(I d + a) = -(M_I <grad p>_I)_a with the gradient ``method``."""
+    w = gradient_weights(geometry, method)
+    mw = -np.einsum("pab,pb->pa", mobility[geometry.pairs.i], w)
+    return vector_difference_matrices(geometry.pattern, geometry.pairs, mw)[0]
+
+
+def system(
+    problem: Problem, L: sp.csr_matrix, F: sp.csr_matrix
+) -> tuple[sp.csr_matrix, NDArray[np.float64]]:
+    """System matrix and right-hand side: -L on unknown rows, identity on Dirichlet rows, n^T F on Neumann rows."""
+    n = problem.cloud.n
+    d = problem.cloud.dim
+    unknown = problem.unknown_mask.astype(np.float64)
+    A = sp.diags(unknown) @ (-L)
+    A = A + sp.diags(problem.dirichlet_mask.astype(np.float64))
+    b = np.where(problem.unknown_mask, problem.source_values, 0.0)
+    b[problem.dirichlet_mask] = problem.dirichlet_values
+    if problem.neumann_mask.any():
+        rows = np.flatnonzero(problem.neumann_mask)
+        normals = problem.cloud.normals[rows]
+        cols = rows[:, None] * d + np.arange(d)[None, :]
+        Nsel = sp.csr_matrix((normals.ravel(), cols.ravel(), np.arange(0, d * len(rows) + 1, d)), shape=(len(rows), n * d))
+        scatter = sp.csr_matrix((np.ones(len(rows)), rows, np.arange(len(rows) + 1)), shape=(len(rows), n)).T
+        A = A + scatter @ (Nsel @ F)
+        b[rows] = problem.neumann_values
+    return sp.csr_matrix(A), b
+
+
+def solve(
+    problem: Problem,
+    scheme: str = DEFAULT_SCHEME,
+    eta: float = DEFAULT_ETA,
+    kernel: str | Kernel = "cubic",
+    solver: str = "auto",
+    tol: float = 1e-10,
+    maxiter: int | None = None,
+    *,
+    flux: str = "quadratic",
+    krylov: str = "gmres",
+    geometry: Geometry | None = None,
+    neumann_tol: float = 0.05,
+    progress: Callable[[str], None] | None = None,
+    **scheme_options: Any,
+) -> Solution:
+    """Solve -div(M grad p) = g with ``scheme``: A p = b, then u_h = F p.
+
+    Parameters
+    ----------
+    problem : Problem
+    scheme : one of :data:`anisph.SCHEMES` (default "lukyanov-vuik")
+    eta : h / dx (support radius 2h); ignored when ``geometry`` is given
+    kernel : "cubic", "wendland" or a Kernel
+    solver : "auto", "direct" or "amg" (AMG-preconditioned GMRES/BiCGSTAB, see :mod:`anisph.solvers`)
+    tol : relative residual ||b - A p|| / ||b|| that the solve must reach (checked; SolverError otherwise)
+    maxiter : Krylov iteration limit
+    flux : "quadratic" (least squares, exact for quadratic p) or "sph" (corrected SPH gradient)
+    krylov : "gmres" or "bicgstab"
+    geometry : a ready Geometry of ``problem.cloud`` to reuse pairs and gradients across solves
+    neumann_tol : largest relative imbalance accepted for pure Neumann data
+    progress : callable receiving one-line progress messages (the library never prints)
+    **scheme_options : passed to the scheme's assemble (e.g. mean="arithmetic")
+    """
+    if not isinstance(problem, Problem):
+        raise TypeError(f"problem must be a Problem, got {type(problem).__name__}")
+    module = scheme_module(scheme)
+    say = progress or (lambda message: None)
+    t_start = time.perf_counter()
+    if geometry is None:
+        geometry = Geometry(problem.cloud, eta, kernel)
+    elif geometry.cloud is not problem.cloud:
+        raise ValueError("geometry was built for another cloud than problem.cloud")
+    timings: dict[str, float] = {}
+
+    t0 = time.perf_counter()
+    pairs = geometry.pairs
+    timings["pairs"] = time.perf_counter() - t0
+    say(f"pairs: {len(pairs)} ordered pairs in {timings['pairs']:.2f} s")
+
+    t0 = time.perf_counter()
+    scheme_info: dict[str, Any] = {}
+    L = module.assemble(geometry, problem.mobility, info=scheme_info, **scheme_options)
+    timings["assembly"] = time.perf_counter() - t0
+    say(f"assembly ({scheme}): nnz {L.nnz} in {timings['assembly']:.2f} s")
+
+    t0 = time.perf_counter()
+    F = flux_operator(geometry, problem.mobility_values, flux)
+    timings["flux_operator"] = time.perf_counter() - t0
+    A, b = system(problem, L, F)
+
+    info: dict[str, Any] = {
+        "scheme": scheme,
+        "eta": geometry.eta,
+        "kernel": geometry.kernel.name,
+        "h": geometry.h,
+        "n": problem.cloud.n,
+        "dim": problem.cloud.dim,
+        "pairs": len(pairs),
+        "nnz": int(A.nnz),
+        "flux_method": flux,
+    }
+    if scheme_info:
+        info.update(scheme_info)
+
+    t0 = time.perf_counter()
+    if problem.pure_neumann:
+        p, lin = _solve_pure_neumann(problem, A, b, solver, tol, maxiter, krylov, neumann_tol)
+    else:
+        p, lin = solve_linear(A, b, solver=solver, tol=tol, maxiter=maxiter, krylov=krylov)
+    timings["solve"] = time.perf_counter() - t0
+    say(f"solve ({lin['solver']}): {lin['iterations']} iterations, residual {lin['residual']:.2g} in {timings['solve']:.2f} s")
+
+    t0 = time.perf_counter()
+    u = (F @ p).reshape(problem.cloud.n, problem.cloud.dim)
+    timings["flux"] = time.perf_counter() - t0 + timings.pop("flux_operator")
+    timings["total"] = time.perf_counter() - t_start
+    info.update(lin)
+    info["timings"] = timings
+    return Solution(problem=problem, geometry=geometry, pressure=p, flux=u, matrix=A, rhs=b, flux_operator=F, info=info)
+
+
+def _solve_pure_neumann(
+    problem: Problem,
+    A: sp.csr_matrix,
+    b: NDArray[np.float64],
+    solver: str,
+    tol: float,
+    maxiter: int | None,
+    krylov: str,
+    neumann_tol: float,
+) -> tuple[NDArray[np.float64], dict[str, Any]]:
+    cloud = problem.cloud
+    c = problem.unknown_mask.astype(np.float64)
+    vol = cloud.volumes
+    K = sp.bmat([[A, sp.csr_matrix(c[:, None])], [sp.csr_matrix(vol[None, :]), None]], format="csr")
+    x, lin = solve_linear(K, np.append(b, 0.0), solver=solver, tol=tol, maxiter=maxiter, krylov=krylov)
+    p, lam = x[:-1], float(x[-1])
+    g = problem.source_values[problem.unknown_mask]
+    extent = float(np.mean(cloud.points.max(axis=0) - cloud.points.min(axis=0)))
+    scale = float(np.mean(np.abs(g))) if g.size else 0.0
+    scale += 2.0 * cloud.dim / extent * float(np.mean(np.abs(problem.neumann_values)))
+    imbalance = abs(lam) / scale if scale > 0 else abs(lam)
+    lin["neumann_multiplier"] = lam
+    lin["neumann_imbalance"] = imbalance
+    if imbalance > neumann_tol:
+        raise ValueError(
+            f"neumann: the data are incompatible with the source (a pure Neumann problem needs "
+            f"int g dV = int q_N dS): the zero-mean multiplier is a uniform source of {lam:.4g}, "
+            f"{imbalance:.3g} of the data's size (neumann_tol = {neumann_tol:g})"
+        )
+    return p, lin
