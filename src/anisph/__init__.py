@@ -2,7 +2,7 @@
 
 from importlib.metadata import PackageNotFoundError, version
 
-from . import kernels, sph
+from . import kernels, monotonicity, sph
 from .cloud import ParticleCloud, jitter, lattice, shepard_volumes, smooth_map
 from .exceptions import AnisphWarning, SolverError
 from .operators import SCHEMES, assemble
@@ -32,6 +32,7 @@ __all__ = [
     "jitter",
     "kernels",
     "lattice",
+    "monotonicity",
     "shepard_volumes",
     "smooth_map",
     "solve",

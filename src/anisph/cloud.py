@@ -257,8 +257,8 @@ def shepard_volumes(points: ArrayLike, h: float, kernel: str | Kernel = "cubic")
     pts = np.asarray(points, dtype=np.float64)
     ker = get_kernel(kernel, pts.shape[1])
     pairs = neighbour_pairs(pts, ker.support * h)
-    total = np.bincount(pairs.i, weights=ker.value(pairs.r, h), minlength=pts.shape[0])
-    total += ker.value(0.0, h)
+    # Not in place: bincount of an empty pair list (no neighbours at all) returns int64.
+    total = np.bincount(pairs.i, weights=ker.value(pairs.r, h), minlength=pts.shape[0]) + ker.value(0.0, h)
     return 1.0 / total
 
 
@@ -277,7 +277,8 @@ def lattice(
     With ``ghost_layers = k > 0`` the lattice is extended by k layers outside the box; those ghost
     particles form the cloud's boundary (Dirichlet values from a function known outside the box,
     METHOD §6), the box's faces become interior particles, every volume is the full cell volume,
-    and no normals are set. Choose k >= 2 eta so that the band covers the support 2h.
+    and no normals are set. Choose k >= 2 eta so that the band covers the support 2h (k >= 4 eta for
+    the schemes with a two-step part, whose stencil reaches 4h).
 
     Parameters
     ----------

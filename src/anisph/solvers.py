@@ -22,8 +22,10 @@ from numpy.typing import NDArray
 
 from .exceptions import SolverError
 
-DIRECT_MAX_NNZ = 3_000_000
-"""``solver="auto"`` uses SuperLU up to this many nonzeros (about 2e4 unknowns of a 2D eta = 2 scheme)."""
+DIRECT_MAX_NNZ = 600_000
+"""``solver="auto"`` uses SuperLU up to this many nonzeros: about 4000 particles of a 2D lukyanov-vuik
+system at eta = 2, where SuperLU and AMG-GMRES cost the same (measured: 81^2 particles, 1.0e6 nonzeros:
+SuperLU 2.3 s, AMG-GMRES 1.4 s; 161^2, 4.3e6 nonzeros: SuperLU 31 s, AMG-GMRES 4.5 s)."""
 
 SOLVERS = ("auto", "direct", "amg")
 KRYLOV = ("gmres", "bicgstab")
