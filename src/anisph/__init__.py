@@ -5,6 +5,8 @@ from importlib.metadata import PackageNotFoundError, version
 from . import kernels, monotonicity, sph
 from .cloud import ParticleCloud, jitter, lattice, shepard_volumes, smooth_map
 from .exceptions import AnisphWarning, SolverError
+from .fvca5 import read_fvca5
+from .io import read_cloud, write
 from .operators import SCHEMES, assemble
 from .problem import Problem
 from .solution import Solution, errors
@@ -33,8 +35,11 @@ __all__ = [
     "kernels",
     "lattice",
     "monotonicity",
+    "read_cloud",
+    "read_fvca5",
     "shepard_volumes",
     "smooth_map",
     "solve",
     "sph",
+    "write",
 ]

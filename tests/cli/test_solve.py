@@ -1,0 +1,164 @@
+"""``anisph solve CASE.toml -o OUT/``: the example case files, the three output files, JSON, progress and errors."""
+
+from __future__ import annotations
+
+import json
+import textwrap
+from pathlib import Path
+
+import matplotlib.image
+import meshio
+import numpy as np
+import pytest
+
+from anisph.cli import main
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+EXAMPLE_FILES = sorted(EXAMPLES.glob("*.toml"))
+
+
+def test_three_examples_are_shipped():
+    assert {p.name for p in EXAMPLE_FILES} >= {"seed_jitter.toml", "layered.toml", "fvca5_mesh.toml"}
+
+
+@pytest.fixture(scope="module")
+def example_runs(tmp_path_factory):
+    """Each example solved once, quietly: {stem: (exit code, output directory)}."""
+    root = tmp_path_factory.mktemp("examples")
+    return {case.stem: (main(["solve", str(case), "-o", str(root / case.stem), "-q"]), root / case.stem) for case in EXAMPLE_FILES}
+
+
+@pytest.mark.parametrize("case", EXAMPLE_FILES, ids=lambda p: p.stem)
+def test_each_example_runs_and_writes_its_three_files(example_runs, case):
+    code, out = example_runs[case.stem]
+    assert code == 0
+    assert sorted(p.name for p in out.iterdir()) == ["solution.png", "solution.vtu", "summary.json"]
+    summary = json.loads((out / "summary.json").read_text())
+    n = summary["cloud"]["n"]
+    mesh = meshio.read(out / "solution.vtu")
+    assert mesh.points.shape == (n, 3)
+    assert {"pressure", "flux", "mobility", "volume", "boundary", "dirichlet", "neumann"} <= set(mesh.point_data)
+    assert np.isfinite(mesh.point_data["pressure"]).all()
+    image = matplotlib.image.imread(out / "solution.png")
+    assert image.ndim == 3 and image.shape[0] > 100 and image.shape[1] > 100
+    for key in ("case", "case_file", "cloud", "scheme", "sizes", "solver", "timings", "pressure", "files"):
+        assert key in summary
+    assert summary["sizes"]["n"] == n and summary["sizes"]["nnz"] > n
+    assert summary["solver"]["residual"] < 1e-8
+    assert {"pairs", "assembly", "solve", "load", "write", "plot"} <= set(summary["timings"])
+    if "errors" in summary:
+        assert {"pressure_error", "flux_error"} <= set(mesh.point_data)
+        # Sanity band for the examples' data (a wrong source expression gives e_p of order 1).
+        assert summary["errors"]["e_p"] < 0.05
+        assert summary["errors"]["e_u"] < 0.1
+
+
+def test_layered_example_respects_its_boundary_data(example_runs):
+    code, out = example_runs["layered"]
+    assert code == 0
+    mesh = meshio.read(out / "solution.vtu")
+    p = mesh.point_data["pressure"]
+    x = mesh.points[:, 0]
+    np.testing.assert_allclose(p[x < 1e-9], 1.0, atol=1e-12)
+    np.testing.assert_allclose(p[x > 1 - 1e-9], 0.0, atol=1e-12)
+    # Isotropic background, no sources: the pressure stays within the Dirichlet range (up to the
+    # scheme's small overshoot next to the tilted anisotropic layer).
+    assert p.min() > -0.05 and p.max() < 1.05
+    assert mesh.point_data["neumann"].sum() > 0
+
+
+def test_quiet_prints_nothing(tmp_path, capsys):
+    case = _write_case(tmp_path, """
+        [cloud]
+        generator = "lattice"
+        shape = [6, 6]
+        [mobility]
+        value = 1.0
+        [boundary]
+        dirichlet = "x"
+    """)
+    assert main(["solve", str(case), "-o", str(tmp_path / "q"), "-q"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err == ""
+
+
+def test_json_progress_and_extra_formats(tmp_path, capsys):
+    out = tmp_path / "o"
+    case = EXAMPLES / "fvca5_mesh.toml"
+    assert main(["solve", str(case), "-o", str(out), "--json", "--also", "csv,npz"]) == 0
+    captured = capsys.readouterr()
+    summary = json.loads(captured.out)
+    assert summary == json.loads((out / "summary.json").read_text())
+    assert "solve (" in captured.err and "assembly" in captured.err and "wrote" in captured.err
+    assert (out / "solution.csv").is_file() and (out / "solution.npz").is_file()
+    assert {"e_p", "e_u", "e_p_max", "e_u_max"} <= set(summary["errors"])
+
+
+def _write_case(tmp_path, text, name="case.toml"):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def test_one_and_three_dimensional_cases_plot(tmp_path):
+    line = _write_case(tmp_path, """
+        [cloud]
+        generator = "lattice"
+        shape = [21]
+        [mobility]
+        value = "1 + x"
+        [source]
+        value = 1.0
+        [boundary]
+        dirichlet = 0.0
+        [exact]
+        pressure = "x"
+    """, "line.toml")
+    assert main(["solve", str(line), "-o", str(tmp_path / "line"), "-q"]) == 0
+    assert matplotlib.image.imread(tmp_path / "line" / "solution.png").ndim == 3
+    cube = _write_case(tmp_path, """
+        case = "seed-3d"
+        [cloud]
+        generator = "lattice"
+        shape = [7, 7, 7]
+        [scheme]
+        name = "full-moment"
+        eta = 1.3
+    """, "cube.toml")
+    assert main(["solve", str(cube), "-o", str(tmp_path / "cube"), "-q"]) == 0
+    summary = json.loads((tmp_path / "cube" / "summary.json").read_text())
+    assert summary["cloud"]["dim"] == 3 and "errors" in summary
+    assert meshio.read(tmp_path / "cube" / "solution.vtu").point_data["mobility"].shape == (343, 9)
+
+
+def test_bad_case_files_and_arguments_exit_2_with_one_line(tmp_path, capsys):
+    bad = _write_case(tmp_path, """
+        [cloud]
+        generator = "lattice"
+        shape = [5, 5]
+        [mobility]
+        value = 1.0
+        [source]
+        value = "__import__('os')"
+        [boundary]
+        dirichlet = 0.0
+    """)
+    assert main(["solve", str(bad), "-o", str(tmp_path / "x"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("anisph solve: error:") and "__import__" in err
+    assert not (tmp_path / "x").exists()
+    assert main(["solve", str(tmp_path / "missing.toml"), "-q"]) == 2
+    assert "no such case file" in capsys.readouterr().err
+    assert main(["solve", str(EXAMPLES / "seed_jitter.toml"), "--also", "xlsx", "-q"]) == 2
+    assert "--also" in capsys.readouterr().err
+    (tmp_path / "file").write_text("")
+    assert main(["solve", str(EXAMPLES / "seed_jitter.toml"), "-o", str(tmp_path / "file"), "-q"]) == 2
+    assert "not a directory" in capsys.readouterr().err
+
+
+def test_help_shows_examples(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["solve", "--help"])
+    assert info.value.code == 0
+    text = capsys.readouterr().out
+    assert "examples:" in text and "anisph solve examples/" in text and "-o OUT" in text
