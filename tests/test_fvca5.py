@@ -58,7 +58,7 @@ def _write(tmp_path, text, name="mesh.typ1"):
 
 
 def test_small_mesh_centroids_areas_and_normals_by_hand(tmp_path):
-    cloud = read_fvca5(_write(tmp_path, SMALL))
+    cloud = read_fvca5(_write(tmp_path, SMALL), boundary_volumes="split")
     # Centroids by hand: T is a triangle (vertex mean (2, 5/3)); A splits into the triangles
     # (0,0),(2,0),(2,1) (area 1, centroid (4/3, 1/3)) and (0,0),(2,1),(0,2) (area 2, centroid (2/3, 1)),
     # so A has area 3 and centroid (8/9, 7/9) — not its vertex mean (1, 3/4); B mirrors A about x = 2.
@@ -91,7 +91,7 @@ def test_small_mesh_parsed_structure(tmp_path):
 
 def test_shepard_boundary_volumes_keep_whole_cells(tmp_path):
     mesh = read_fvca5_mesh(_write(tmp_path, SMALL))
-    split = mesh_cloud(mesh)
+    split = mesh_cloud(mesh, boundary_volumes="split")
     cloud = mesh_cloud(mesh, boundary_volumes="shepard", eta=2.0)
     np.testing.assert_array_equal(cloud.points, split.points)
     np.testing.assert_allclose(cloud.volumes[:3], [2.0, 3.0, 3.0], rtol=1e-15)
@@ -104,7 +104,7 @@ def test_shepard_boundary_volumes_keep_whole_cells(tmp_path):
 @pytest.mark.parametrize("name", FVCA5_MESHES)
 def test_shipped_meshes_give_consistent_clouds(name):
     mesh = read_fvca5_mesh(name)
-    cloud = mesh_cloud(mesh)
+    cloud = mesh_cloud(mesh, boundary_volumes="split")
     nc = mesh.n_cells
     assert cloud.n == nc + len(mesh.boundary_edges)
     assert (cloud.volumes > 0).all()

@@ -369,11 +369,11 @@ def _cloud(r: _Reader, table: Mapping[str, Any], options: Mapping[str, Any]) -> 
         try:
             if source == "fvca5":
                 target = value if not (r.path.parent / value).is_file() else str(r.path.parent / value)
-                cloud = read_fvca5(target, boundary_volumes=volumes_choice or "split")
+                cloud = read_fvca5(target, boundary_volumes=volumes_choice or "shepard")
             else:
                 target = str(r.path.parent / value)
                 if target.lower().endswith(".typ1"):
-                    cloud = read_fvca5(target, boundary_volumes=volumes_choice or "split")
+                    cloud = read_fvca5(target, boundary_volumes=volumes_choice or "shepard")
                 elif volumes_choice is not None:
                     raise r.error(f"{where} boundary_volumes", "applies to .typ1 meshes only")
                 else:

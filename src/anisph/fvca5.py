@@ -11,13 +11,15 @@ The cloud (:func:`mesh_cloud`): one particle per cell at its centroid
 c = 1/(6A) sum_k (v_k + v_(k+1)) (v_k x v_(k+1)) (the polygon centroid, not the vertex mean), then one
 boundary particle per boundary edge at its midpoint, with the outward unit normal of the edge.
 
-Volumes (``boundary_volumes="split"``, the default) partition the mesh exactly, so they sum to its
+Volumes: ``boundary_volumes="shepard"`` (the default) keeps whole cell areas and gives the boundary
+particles Shepard volumes — 3 to 5 times more accurate with the SPH schemes (measured on FVCA5 test 1.1
+with lukyanov-vuik, eta 2: e_p 3.8e-3 against 1.7e-2 on mesh1_4, rate 2.03 against 1.88).
+``boundary_volumes="split"`` partitions the mesh exactly, so they sum to its
 area: a boundary particle gets the triangle (centroid of the adjacent cell, edge end points),
 |e| d / 2 with d the distance from the centroid to the edge — for a rectangular cell the strip
 between the edge and the mid-line between edge and centroid, the trapezoidal-rule weight a
 lattice gives its face particles — and the cell particle keeps the rest of its cell's area.
-``boundary_volumes="shepard"`` keeps whole cell areas and gives the boundary particles Shepard
-volumes instead (more accurate with the SPH schemes, see :func:`mesh_cloud`). The spacing is
+The spacing is
 dx = sqrt(area / number of cells). Field ``cell``: the 1-based cell number of each particle (for a
 boundary particle, its adjacent cell).
 
@@ -218,7 +220,7 @@ def parse_fvca5(text: str, source: str = "<string>") -> Fvca5Mesh:
 
 def mesh_cloud(
     mesh: Fvca5Mesh,
-    boundary_volumes: str = "split",
+    boundary_volumes: str = "shepard",
     eta: float = DEFAULT_ETA,
     kernel: str | Kernel = "cubic",
 ) -> ParticleCloud:
@@ -228,9 +230,9 @@ def mesh_cloud(
     ----------
     mesh : Fvca5Mesh
     boundary_volumes : "split" or "shepard"
-        "split" (default): V_b = |e| d / 2 for a boundary edge e at distance d from its cell's
+        "split": V_b = |e| d / 2 for a boundary edge e at distance d from its cell's
         centroid, and each cell keeps A_c minus its boundary particles' volumes (the volumes
-        partition the mesh, see the module docstring). "shepard": cells keep their whole areas A_c
+        partition the mesh, see the module docstring). "shepard" (default): cells keep their whole areas A_c
         and boundary particles get Shepard volumes 1 / sum_J W_bJ at h = eta dx; the boundary
         particles then stand in for the missing exterior of the truncated kernel support, which
         made e_p 3 to 5 times smaller on FVCA5 test 1.1 (Lukyanov–Vuik, meshes 1, 2, 4).
@@ -329,7 +331,7 @@ def read_fvca5_mesh(name_or_path: str | os.PathLike[str]) -> Fvca5Mesh:
     return parse_fvca5(path.read_text(), source=str(path))
 
 
-def read_fvca5(name_or_path: str | os.PathLike[str], boundary_volumes: str = "split") -> ParticleCloud:
+def read_fvca5(name_or_path: str | os.PathLike[str], boundary_volumes: str = "shepard") -> ParticleCloud:
     """The particle cloud of a ``.typ1`` mesh (shipped name or path): cell centroids, then boundary-edge midpoints.
 
     ``boundary_volumes``: see :func:`mesh_cloud` ("split" partitions the mesh area; "shepard" is
