@@ -1,0 +1,404 @@
+"""MFDM positive stencils (METHOD §5.5): sign, moments, M-matrix, exactness, convergence, fallback.
+
+Everything is checked from the assembled matrix and the cloud coordinates, not from the LP data:
+the moments of row I are rebuilt as sum_J L_IJ (r_J - r_I)^k.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from itertools import combinations_with_replacement
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spl
+
+import anisph
+from anisph.exceptions import AnisphWarning
+from anisph.monotonicity import certificate
+from anisph.operators import assemble
+from anisph.operators import mfdm
+
+TENSOR_D = np.array([[2.0, 0.0], [0.0, 1.0]])
+TENSOR_N = np.array([[1.5, 0.5], [0.5, 1.5]])
+ROTATION_3D = np.linalg.qr(np.array([[1.0, 0.3, 0.2], [0.1, 1.0, 0.4], [0.3, 0.2, 1.0]]))[0]
+TENSOR_3D = ROTATION_3D @ np.diag([2.0, 1.0, 0.5]) @ ROTATION_3D.T
+MOMENT_TOL = 1e-10
+
+
+def _cloud(shape: tuple[int, ...], amplitude: float) -> anisph.ParticleCloud:
+    cloud = anisph.lattice(shape)
+    return anisph.jitter(cloud, amplitude, seed=0) if amplitude else cloud
+
+
+def _offdiagonal(L: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    coo = L.tocoo()
+    off = coo.row != coo.col
+    return coo.row[off], coo.col[off], coo.data[off]
+
+
+def _moment_residuals(cloud, L, tensors, divergence):
+    """Per row: relative residual of the first, second and third moments, rebuilt from the matrix."""
+    rows, cols, s = _offdiagonal(L)
+    d = cloud.points[cols] - cloud.points[rows]
+    e = d / cloud.spacing
+    n, dim = cloud.n, cloud.dim
+    # Every moment in units of M: sum s d^k / dx^(k-2).
+    scale = np.zeros(n)
+    for k in (1, 2, 3):
+        scale = np.maximum(scale, np.bincount(rows, weights=s * np.linalg.norm(e, axis=1) ** k, minlength=n))
+    scale *= cloud.spacing**2
+
+    def moment(*axes):
+        return np.bincount(rows, weights=s * np.prod(d[:, list(axes)], axis=1), minlength=n)
+
+    first = np.max([np.abs(moment(a) - divergence[:, a]) * cloud.spacing for a in range(dim)], axis=0)
+    second = np.max([np.abs(moment(a, b) - 2 * tensors[:, a, b]) for a in range(dim) for b in range(dim)], axis=0)
+    third = np.max(
+        [np.abs(moment(a, b, c)) / cloud.spacing for a in range(dim) for b in range(dim) for c in range(dim)], axis=0
+    )
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return first / scale, second / scale, third / scale
+
+
+def _dirichlet_system(cloud, L):
+    """A = -L on interior rows, identity on boundary rows."""
+    b = cloud.boundary.astype(float)
+    return (sp.diags(1.0 - b) @ (-L) + sp.diags(b)).tocsr()
+
+
+def _wcdd(A: sp.csr_matrix, rtol: float = 1e-12) -> bool:
+    """Weakly chained diagonally dominant Z-matrix, by a breadth-first search (Azimzadeh 2019)."""
+    A = A.tocsr()
+    diag = A.diagonal()
+    off = A - sp.diags(diag)
+    if (off.data > 0).any() or (diag <= 0).any():
+        return False
+    absum = np.asarray(abs(off).sum(axis=1)).ravel()
+    margin = diag - absum
+    if (margin < -rtol * (diag + absum)).any():
+        return False
+    strict = margin > rtol * (diag + absum)
+    reached = strict.copy()
+    # Row i reaches a strict row when some j with a_ij != 0 does: search backwards from the strict rows.
+    incoming = off.T.tocsr()
+    queue = deque(np.flatnonzero(strict))
+    while queue:
+        j = queue.popleft()
+        for i in incoming.indices[incoming.indptr[j] : incoming.indptr[j + 1]]:
+            if not reached[i]:
+                reached[i] = True
+                queue.append(i)
+    return bool(reached.all())
+
+
+def _seed_error(cloud, tensor, **options):
+    """Relative V-weighted L2 error of the seed problem p = sin(pi x) sin(pi y), Dirichlet data from p."""
+    L = assemble("mfdm", cloud, tensor, eta=2.0, **options)
+    x, y = cloud.points.T
+    p = np.sin(np.pi * x) * np.sin(np.pi * y)
+    m = np.asarray(tensor)
+    g = np.pi**2 * (m[0, 0] + m[1, 1]) * p - 2 * m[0, 1] * np.pi**2 * np.cos(np.pi * x) * np.cos(np.pi * y)
+    ph = spl.spsolve(_dirichlet_system(cloud, L).tocsc(), np.where(cloud.boundary, p, g))
+    inner = cloud.interior
+    v = cloud.volumes[inner]
+    return float(np.sqrt(np.sum(v * (ph - p)[inner] ** 2) / np.sum(v * p[inner] ** 2)))
+
+
+def _rate(levels, errors):
+    return float(np.polyfit(np.log(1.0 / np.asarray(levels, dtype=float)), np.log(errors), 1)[0])
+
+
+# ---- stencils ---------------------------------------------------------------------------------------
+
+
+CASES = [
+    ("lattice-2d-N", (21, 21), 0.0, TENSOR_N),
+    ("jitter-2d-N", (21, 21), 0.3, TENSOR_N),
+    ("jitter-2d-D", (21, 21), 0.1, TENSOR_D),
+    ("lattice-3d", (8, 8, 8), 0.0, TENSOR_3D),
+    ("jitter-3d", (7, 7, 7), 0.2, TENSOR_3D),
+    ("lattice-1d", (31,), 0.0, np.array([[1.7]])),
+]
+
+
+@pytest.mark.parametrize(("name", "shape", "amplitude", "tensor"), CASES, ids=[c[0] for c in CASES])
+def test_rows_are_positive_and_meet_the_moments(name, shape, amplitude, tensor):
+    cloud = _cloud(shape, amplitude)
+    info: dict = {}
+    L = assemble("mfdm", cloud, tensor, eta=2.0, info=info)
+    report = info["mfdm"]
+    assert report["fallback"] == []
+    rows, _, s = _offdiagonal(L)
+    assert (s > 0).all()
+    assert not np.isin(rows, np.flatnonzero(cloud.boundary)).any(), "boundary rows must be zero rows"
+    assert L[cloud.boundary].nnz == 0
+    diag = L.diagonal()
+    np.testing.assert_allclose(np.asarray(L.sum(axis=1)).ravel(), 0.0, atol=1e-12 * np.abs(diag).max())
+
+    tensors = np.broadcast_to(tensor, (cloud.n,) + tensor.shape)
+    first, second, third = _moment_residuals(cloud, L, tensors, np.zeros((cloud.n, cloud.dim)))
+    inner = cloud.interior
+    assert first[inner].max() <= MOMENT_TOL
+    assert second[inner].max() <= MOMENT_TOL
+    with_third = inner.copy()
+    with_third[report["third_moment_dropped"]] = False
+    assert third[with_third].max() <= MOMENT_TOL
+    assert with_third.sum() > 0.5 * inner.sum()
+    # Each positive stencil is a vertex of the LP: at most as many weights as constraints.
+    constraints = sum(len(list(combinations_with_replacement(range(cloud.dim), k))) for k in (1, 2, 3))
+    assert np.bincount(rows, minlength=cloud.n).max() <= constraints
+
+
+@pytest.mark.parametrize(("name", "shape", "amplitude", "tensor"), CASES, ids=[c[0] for c in CASES])
+def test_exact_for_quadratics_with_constant_tensor(name, shape, amplitude, tensor):
+    cloud = _cloud(shape, amplitude)
+    dim = cloud.dim
+    rng = np.random.default_rng(1)
+    q = rng.normal(size=(dim, dim))
+    q = q + q.T
+    c = rng.normal(size=dim)
+    x = cloud.points
+    p = 0.5 * np.einsum("na,ab,nb->n", x, q, x) + x @ c + 0.7
+    L = assemble("mfdm", cloud, tensor, eta=2.0)
+    expected = np.trace(tensor @ q)
+    got = (L @ p)[cloud.interior]
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-8 * np.abs(q).max() * np.abs(tensor).max())
+
+
+@pytest.mark.parametrize(("shape", "amplitude", "tensor"), [((15, 15), 0.3, TENSOR_N), ((6, 6, 6), 0.2, TENSOR_3D)])
+def test_dirichlet_system_is_an_m_matrix(shape, amplitude, tensor):
+    cloud = _cloud(shape, amplitude)
+    L = assemble("mfdm", cloud, tensor, eta=2.0)
+    A = _dirichlet_system(cloud, L)
+    assert _wcdd(A)
+    inverse = np.linalg.inv(A.toarray())
+    assert inverse.min() >= -1e-12 * inverse.max()
+    assert certificate(A).is_m_matrix
+
+
+def test_wcdd_search_rejects_a_floating_block():
+    # A Z-matrix, weakly dominant, with a block that reaches no strict row: singular, not WCDD.
+    A = sp.csr_matrix(np.array([[1.0, -1.0, 0.0], [-1.0, 1.0, 0.0], [0.0, -0.5, 1.0]]))
+    assert not _wcdd(A)
+    assert _wcdd(sp.csr_matrix(np.array([[1.0, -1.0, 0.0], [-0.5, 1.0, 0.0], [0.0, -0.5, 1.0]])))
+
+
+# ---- heterogeneous tensors ------------------------------------------------------------------------
+
+
+def _smooth_tensor(points):
+    x, y = points.T
+    out = np.empty((len(x), 2, 2))
+    out[:, 0, 0] = 2.0 + x
+    out[:, 1, 1] = 1.5 + y**2
+    out[:, 0, 1] = out[:, 1, 0] = 0.5 + 0.5 * x * y
+    return out
+
+
+def _smooth_source(points):
+    """g = -div(M grad p) for p = sin(pi x) sin(pi y) and M above; div M = (1 + x/2, 5 y/2)."""
+    x, y = points.T
+    pi = np.pi
+    px, py = pi * np.cos(pi * x) * np.sin(pi * y), pi * np.sin(pi * x) * np.cos(pi * y)
+    pxx = -(pi**2) * np.sin(pi * x) * np.sin(pi * y)
+    pxy = pi**2 * np.cos(pi * x) * np.cos(pi * y)
+    m = _smooth_tensor(points)
+    return -((1 + 0.5 * x) * px + 2.5 * y * py + m[:, 0, 0] * pxx + 2 * m[:, 0, 1] * pxy + m[:, 1, 1] * pxx)
+
+
+def test_heterogeneous_rows_carry_the_tensor_divergence():
+    cloud = _cloud((17, 17), 0.2)
+    field = anisph.TensorField.from_callable(_smooth_tensor)
+    L = assemble("mfdm", cloud, field, eta=2.0)
+    divergence = anisph.Geometry(cloud, 2.0).tensor_divergence(_smooth_tensor(cloud.points))
+    first, second, _ = _moment_residuals(cloud, L, _smooth_tensor(cloud.points), divergence)
+    assert first[cloud.interior].max() <= MOMENT_TOL
+    assert second[cloud.interior].max() <= MOMENT_TOL
+    assert np.abs(divergence[cloud.interior]).min() > 0.1, "the case must exercise b != 0"
+
+
+@pytest.mark.parametrize("amplitude", [0.0, 0.3])
+def test_heterogeneous_convergence(amplitude):
+    levels = [20, 40, 80]
+    errors = []
+    for n in levels:
+        cloud = _cloud((n + 1, n + 1), amplitude)
+        L = assemble("mfdm", cloud, anisph.TensorField.from_callable(_smooth_tensor), eta=2.0)
+        x, y = cloud.points.T
+        p = np.sin(np.pi * x) * np.sin(np.pi * y)
+        rhs = np.where(cloud.boundary, p, _smooth_source(cloud.points))
+        ph = spl.spsolve(_dirichlet_system(cloud, L).tocsc(), rhs)
+        inner = cloud.interior
+        v = cloud.volumes[inner]
+        errors.append(np.sqrt(np.sum(v * (ph - p)[inner] ** 2) / np.sum(v * p[inner] ** 2)))
+    assert _rate(levels, errors) >= 1.8
+
+
+# ---- convergence on the seed problem --------------------------------------------------------------
+
+
+SEED = [(t, a) for t in ("D", "N") for a in (0.0, 0.1, 0.3)]
+
+
+@pytest.mark.parametrize(("tensor", "amplitude"), SEED, ids=[f"{t}-jitter{a}" for t, a in SEED])
+def test_seed_convergence(tensor, amplitude):
+    levels = [20, 40, 80]
+    m = TENSOR_D if tensor == "D" else TENSOR_N
+    errors = [_seed_error(_cloud((n + 1, n + 1), amplitude), m) for n in levels]
+    assert _rate(levels, errors) >= 1.85
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("tensor", "amplitude"), SEED, ids=[f"{t}-jitter{a}" for t, a in SEED])
+def test_seed_convergence_to_160(tensor, amplitude):
+    levels = [20, 40, 80, 160]
+    m = TENSOR_D if tensor == "D" else TENSOR_N
+    errors = [_seed_error(_cloud((n + 1, n + 1), amplitude), m) for n in levels]
+    assert _rate(levels, errors) >= 1.85
+
+
+def test_without_third_moments_the_rotated_tensor_loses_an_order():
+    levels = [20, 40, 80]
+    lattice = [_cloud((n + 1, n + 1), 0.0) for n in levels]
+    without = [_seed_error(c, TENSOR_N, third_moments=False) for c in lattice]
+    with_third = [_seed_error(c, TENSOR_N) for c in lattice]
+    assert _rate(levels, without) < 1.6
+    assert _rate(levels, with_third) >= 1.9
+    assert with_third[-1] < 0.5 * without[-1]
+
+
+# ---- radius growth, fallback, options -------------------------------------------------------------
+
+
+STRONG = anisph.TensorField.rotated(angle=40.0, eigenvalues=(1.0, 1e-3))
+
+
+def test_infeasible_rows_fall_back_flagged_and_warned():
+    cloud = _cloud((21, 21), 0.0)
+    info: dict = {}
+    with pytest.warns(AnisphWarning, match="non-negative least-squares"):
+        L = assemble("mfdm", cloud, STRONG, eta=2.0, info=info, max_radius=4.0)
+    report = info["mfdm"]
+    fallback = np.array(report["fallback"])
+    assert fallback.size > 0
+    assert cloud.interior[fallback].all()
+    assert report["radii"] == pytest.approx([4.0])
+    assert sum(report["radius_counts"].values()) + fallback.size == cloud.interior.sum()
+    assert report["fallback_residual"] > MOMENT_TOL
+    rows, _, s = _offdiagonal(L)
+    assert (s > 0).all()
+    assert np.isin(fallback, rows).all(), "a fallback row still carries a stencil"
+    # Non-negative weights keep the M-matrix property even where consistency is relaxed.
+    assert certificate(_dirichlet_system(cloud, L)).is_m_matrix
+
+
+def test_radius_grows_where_the_first_radius_is_infeasible():
+    cloud = _cloud((21, 21), 0.3)
+    tensor = anisph.TensorField.rotated(angle=22.5, eigenvalues=(1.0, 0.1))
+    info: dict = {}
+    L = assemble("mfdm", cloud, tensor, eta=2.0, info=info)
+    report = info["mfdm"]
+    assert report["radii"] == pytest.approx([4.0, 5.0, 6.0])
+    assert report["fallback"] == []
+    counts = report["radius_counts"]
+    assert counts.get(5.0, 0) + counts.get(6.0, 0) > 0
+    first, second, _ = _moment_residuals(cloud, L, tensor.evaluate(cloud.points), np.zeros((cloud.n, 2)))
+    assert first[cloud.interior].max() <= MOMENT_TOL
+    assert second[cloud.interior].max() <= MOMENT_TOL
+    rows, cols, _ = _offdiagonal(L)
+    reach = np.linalg.norm(cloud.points[cols] - cloud.points[rows], axis=1) / cloud.spacing
+    assert reach.max() > 4.0
+    assert reach.max() < 6.0 + 1e-9
+
+
+def test_processes_do_not_change_the_matrix():
+    cloud = _cloud((45, 45), 0.3)
+    assert cloud.interior.sum() >= mfdm.PARALLEL_MIN_LPS
+    one = assemble("mfdm", cloud, TENSOR_N, eta=2.0, processes=1)
+    two = assemble("mfdm", cloud, TENSOR_N, eta=2.0, processes=2)
+    assert (one != two).nnz == 0
+
+
+def _objective(cloud, L):
+    rows, cols, s = _offdiagonal(L)
+    r = np.linalg.norm(cloud.points[cols] - cloud.points[rows], axis=1)
+    return np.bincount(rows, weights=s * r**3, minlength=cloud.n)
+
+
+@pytest.mark.parametrize("option", [{"cache": False}, {"backend": "linprog"}])
+def test_cache_and_backend_reach_the_same_optimum(option):
+    cloud = _cloud((13, 13), 0.0) if "cache" in option else _cloud((9, 9), 0.3)
+    info: dict = {}
+    reference = assemble("mfdm", cloud, TENSOR_N, eta=2.0, info=info)
+    other = assemble("mfdm", cloud, TENSOR_N, eta=2.0, **option)
+    # Lattice LPs have ties: the vertex may differ, the optimal value may not.
+    np.testing.assert_allclose(_objective(cloud, other), _objective(cloud, reference), rtol=1e-9)
+    if "cache" in option:
+        assert info["mfdm"]["cache_hit_rate"] > 0.5
+
+
+def test_info_reports_counts_and_speed():
+    cloud = _cloud((31, 31), 0.0)
+    info: dict = {}
+    assemble("mfdm", cloud, TENSOR_N, eta=2.0, info=info)
+    report = info["mfdm"]
+    assert sum(report["radius_counts"].values()) == report["stencils"] == cloud.interior.sum()
+    assert report["lps"] + report["cache_hits"] == report["stencils"]
+    assert report["lps"] < 0.2 * report["stencils"], "a lattice has few distinct neighbourhoods"
+    assert report["stencils_per_second"] > 0
+    assert report["max_residual"] <= MOMENT_TOL
+    assert report["radius_unit"] == "dx"
+
+
+@pytest.mark.parametrize(
+    ("options", "error", "match"),
+    [
+        ({"max_radius": 3.0}, ValueError, "max_radius"),
+        ({"max_radius": float("nan")}, ValueError, "max_radius"),
+        ({"processes": 0}, ValueError, "processes"),
+        ({"processes": 1.5}, ValueError, "processes"),
+        ({"backend": "glpk"}, ValueError, "backend"),
+        ({"third_moments": "yes"}, TypeError, "third_moments"),
+        ({"cache": 1}, TypeError, "cache"),
+    ],
+)
+def test_bad_options_are_refused(options, error, match):
+    with pytest.raises(error, match=match):
+        assemble("mfdm", _cloud((9, 9), 0.0), TENSOR_N, eta=2.0, **options)
+
+
+def test_module_refuses_wrong_argument_types():
+    geometry = anisph.Geometry(_cloud((9, 9), 0.0), 2.0)
+    with pytest.raises(TypeError, match="geometry"):
+        mfdm.assemble(_cloud((9, 9), 0.0), anisph.TensorField.constant(TENSOR_N))
+    with pytest.raises(TypeError, match="mobility"):
+        mfdm.assemble(geometry, TENSOR_N)
+
+
+def _oblique_flow_data(points):
+    """FVCA5 test 3 Dirichlet data: 1 near the corner (0, 0), 0 near (1, 1), 1/2 elsewhere, linear ramps."""
+    x, y = points.T
+    low = np.interp(np.where(y == 0.0, x, y), [0.0, 0.2, 0.3, 1.0], [1.0, 1.0, 0.5, 0.5])
+    high = np.interp(np.where(y == 1.0, x, y), [0.0, 0.7, 0.8, 1.0], [0.5, 0.5, 0.0, 0.0])
+    return np.where((x == 0.0) | (y == 0.0), low, high)
+
+
+@pytest.mark.parametrize("n", [32, 64])
+def test_oblique_flow_keeps_the_maximum_principle(n):
+    cloud = _cloud((n + 1, n + 1), 0.0)
+    info: dict = {}
+    with pytest.warns(AnisphWarning):
+        L = assemble("mfdm", cloud, STRONG, eta=2.0, info=info, max_radius=8.0)
+    report = info["mfdm"]
+    # On a lattice the first positive consistent stencils for R(40) diag(1, 1e-3) R^T appear at
+    # 7.8 dx (lattice vectors within ~2 degrees of 40 on both sides); particles closer to the
+    # boundary have none: they are listed, and their non-negative stencils keep the M-matrix.
+    assert min(report["radius_counts"]) > 6.0
+    assert 0 < len(report["fallback"]) < 0.6 * cloud.interior.sum()
+    data = _oblique_flow_data(cloud.points)
+    u = spl.spsolve(_dirichlet_system(cloud, L).tocsc(), np.where(cloud.boundary, data, 0.0))
+    assert u.min() >= -1e-12
+    assert u.max() <= 1.0 + 1e-12
+    assert u[cloud.interior].max() > 0.5 > u[cloud.interior].min(), "the solution must not be trivial"
