@@ -143,3 +143,82 @@ def plot_solution(solution: Any, path: str | os.PathLike[str] | None = None, tit
     if path is not None:
         save(fig, path)
     return fig
+
+
+def _annotate(ax: Axes, texts: list[list[str]], colours: NDArray[np.float64]) -> None:
+    """Write texts[i][j] on cell (i, j) of an image, dark on light cells and light on dark ones."""
+    for i, row in enumerate(texts):
+        for j, text in enumerate(row):
+            ax.text(j, i, text, ha="center", va="center", fontsize=7,
+                    color="white" if colours[i, j] > 0.6 else "black")
+
+
+def sweep_heatmap(result: Any, scheme: str, path: str | os.PathLike[str] | None = None) -> Figure:
+    """Heat maps of one scheme of a :class:`~anisph.monotonicity.SweepResult`: ratio x angle -> wrong-sign share, DMP overshoot.
+
+    Left: the share of positive off-diagonals of A (annotated in %). Right: the overshoot
+    max(umax - 1, -umin, 0), annotated with it and the violation count (and, for rows that fell back
+    to NNLS stencils, ``fb`` and their count). Written to ``path`` when given.
+    """
+    s = result.scheme_index(scheme)
+    share = np.asarray(result.wrong_sign_fraction[s], dtype=np.float64)
+    over = np.asarray(result.overshoot[s], dtype=np.float64)
+    violations = np.asarray(result.violations[s])
+    fallback = np.asarray(result.fallback[s])
+    fig, (ax_w, ax_o) = new_figure(width=5.2, height=4.2, ncols=2)
+    top = float(over.max()) if over.max() > 0 else 1.0
+    panels = (
+        (ax_w, share, 0.0, 1.0, "Blues", "wrong-sign share of A"),
+        (ax_o, over, 0.0, top, "Reds", "DMP overshoot max(umax - 1, -umin, 0)"),
+    )
+    for ax, data, lo, hi, cmap, label in panels:
+        image = ax.imshow(data, origin="lower", cmap=cmap, vmin=lo, vmax=hi, aspect="auto")
+        fig.colorbar(image, ax=ax, label=label)
+        ax.set_xticks(range(len(result.angles)), [f"{a:g}" for a in result.angles])
+        ax.set_yticks(range(len(result.ratios)), [f"{r:g}" for r in result.ratios])
+        ax.set_xlabel("angle of the principal direction (deg)")
+        ax.set_ylabel("anisotropy ratio")
+    _annotate(ax_w, [[f"{100 * v:.1f}%" for v in row] for row in share], share)
+    texts = [
+        [f"{over[i, j]:.1e}\n{violations[i, j]} viol" + (f"\nfb {fallback[i, j]}" if fallback[i, j] else "")
+         for j in range(over.shape[1])]
+        for i in range(over.shape[0])
+    ]
+    _annotate(ax_o, texts, over / top)
+    ax_w.set_title("M-matrix sign pattern")
+    ax_o.set_title("discrete maximum principle")
+    fig.suptitle(f"{scheme}: {result.case}, K = R diag(1, 1/ratio) R^T, n = {result.n}, eta = {result.eta:g}")
+    if path is not None:
+        save(fig, path)
+    return fig
+
+
+def plot_violations(solution: Any, report: Any, path: str | os.PathLike[str] | None = None,
+                    title: str | None = None) -> Figure:
+    """Scatter of a 2D solution coloured by pressure, the particles of a :class:`~anisph.monotonicity.DMPReport` marked red.
+
+    The colour scale spans the pressure's own range, so under- and overshoots show at its ends.
+    Written to ``path`` when given.
+    """
+    cloud = solution.cloud
+    if cloud.dim != 2:
+        raise ValueError(f"plot_violations needs a 2D cloud, got dim = {cloud.dim}")
+    pts = cloud.points
+    p = np.asarray(solution.pressure, dtype=np.float64)
+    bad = np.asarray(report.indices)
+    fig, (ax,) = new_figure()
+    size = float(np.clip(2.4e4 / cloud.n, 2.0, 40.0))
+    mappable = ax.scatter(pts[:, 0], pts[:, 1], c=p, cmap="viridis", s=size, linewidths=0)
+    fig.colorbar(mappable, ax=ax, label="pressure")
+    if bad.size:
+        ax.scatter(pts[bad, 0], pts[bad, 1], s=3 * size + 8, facecolors="none", edgecolors="red", linewidths=1.0,
+                   label=f"{bad.size} outside [{report.lower:g}, {report.upper:g}]")
+        ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    heading = title if title is not None else (solution.problem.name or "solution")
+    ax.set_title(f"{heading}\nu in [{report.umin:.4g}, {report.umax:.4g}], {bad.size} violation(s)")
+    if path is not None:
+        save(fig, path)
+    return fig
