@@ -5,6 +5,7 @@ import pytest
 import scipy.sparse as sp
 
 import anisph
+from anisph import solvers
 from anisph.solvers import DIRECT_MAX_NNZ, solve_linear
 
 
@@ -33,14 +34,12 @@ def test_paths_reach_tolerance(solver, krylov):
     np.testing.assert_allclose(x, x_true, atol=1e-6)
 
 
-def test_auto_switches_on_size():
-    small = laplacian_2d(10)
-    _, info = solve_linear(small, np.ones(small.shape[0]), solver="auto")
-    assert info["solver"] == "direct"
-    n = int(np.sqrt(DIRECT_MAX_NNZ / 5)) + 10
-    big = laplacian_2d(n)
-    assert big.nnz > DIRECT_MAX_NNZ
-    _, info = solve_linear(big, np.ones(big.shape[0]), solver="auto", tol=1e-8)
+def test_auto_switches_on_size(monkeypatch):
+    A = laplacian_2d(10)
+    _, info = solve_linear(A, np.ones(A.shape[0]), solver="auto")
+    assert A.nnz <= DIRECT_MAX_NNZ and info["solver"] == "direct"
+    monkeypatch.setattr(solvers, "DIRECT_MAX_NNZ", A.nnz - 1)
+    _, info = solve_linear(A, np.ones(A.shape[0]), solver="auto", tol=1e-8)
     assert info["solver"].startswith("amg")
 
 

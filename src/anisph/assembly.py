@@ -68,21 +68,29 @@ class StencilPattern:
         return data
 
     def matrix(self, data: NDArray[np.float64]) -> sp.csr_matrix:
-        """The (N, N) CSR matrix with this pattern and ``data``."""
+        """The (N, N) CSR matrix with this pattern and ``data``.
+
+        The index arrays are copied: the pattern's are read-only, and scipy sorts indices in place
+        (``abs``, ``sum_duplicates``, ``eliminate_zeros`` ...).
+        """
         n = self.n
-        return sp.csr_matrix((data, self.indices, self.indptr), shape=(n, n))
+        return sp.csr_matrix((data, self.indices.copy(), self.indptr.copy()), shape=(n, n))
 
 
 def row_sums(pairs: Pairs, values: NDArray[np.float64]) -> NDArray[np.float64]:
-    """sum_J values_IJ for each row I; ``values`` is (P,) or (P, k)."""
-    n = pairs.n_points
-    if values.ndim == 1:
-        return np.bincount(pairs.i, weights=values, minlength=n)
-    out = np.empty((n,) + values.shape[1:], dtype=np.float64)
-    flat = values.reshape(len(values), -1)
-    out2 = out.reshape(n, -1)
-    for k in range(flat.shape[1]):
-        out2[:, k] = np.bincount(pairs.i, weights=flat[:, k], minlength=n)
+    """sum_J values_IJ for each row I; ``values`` is (P,) or (P, k, ...)."""
+    values = np.asarray(values, dtype=np.float64)
+    out = np.zeros((pairs.n_points,) + values.shape[1:])
+    if len(values) == 0:
+        return out
+    # Rows are contiguous runs of the sorted pair list: reduceat is ~8x faster than bincount. Its
+    # segment starts must be valid indices, so empty rows are left out (their sum stays 0).
+    counts = pairs.counts
+    starts = pairs.indptr[:-1]
+    if counts.all():
+        return np.add.reduceat(values, starts, axis=0)
+    nonempty = counts > 0
+    out[nonempty] = np.add.reduceat(values, starts[nonempty], axis=0)
     return out
 
 
@@ -102,23 +110,8 @@ def vector_difference_matrices(
     n = pattern.n
     d = weights.shape[1]
     ext = pattern.fill(weights, -row_sums(pairs, weights))
-    length = np.diff(pattern.indptr)
-    start = pattern.indptr[:-1]
-
-    rows_of_entry = np.repeat(np.arange(n, dtype=np.int64), length)
-    base = np.arange(pattern.nnz, dtype=np.int64) + (d - 1) * start[rows_of_entry]
-    seg = length[rows_of_entry]
-    g_data = np.empty(d * pattern.nnz, dtype=np.float64)
-    g_indices = np.empty(d * pattern.nnz, dtype=pattern.indices.dtype)
-    for a in range(d):
-        pos = base + a * seg
-        g_data[pos] = ext[:, a]
-        g_indices[pos] = pattern.indices
-    g_indptr = np.empty(n * d + 1, dtype=np.int64)
-    g_indptr[:-1] = (d * start[:, None] + np.arange(d)[None, :] * length[:, None]).ravel()
-    g_indptr[-1] = d * pattern.nnz
-    G = sp.csr_matrix((g_data, g_indices, g_indptr), shape=(n * d, n))
-
-    d_indices = (pattern.indices.astype(np.int64)[:, None] * d + np.arange(d)[None, :]).ravel()
-    D = sp.csr_matrix((ext.ravel(), d_indices, d * pattern.indptr), shape=(n, n * d))
+    # G and D are block matrices on the pattern (d x 1 and 1 x d blocks = the rows of ext): scipy's
+    # BSR -> CSR conversion lays the components out in C, 10-50x faster than a numpy scatter.
+    G = sp.bsr_matrix((ext[:, :, None], pattern.indices, pattern.indptr), shape=(n * d, n)).tocsr()
+    D = sp.bsr_matrix((ext[:, None, :], pattern.indices, pattern.indptr), shape=(n, n * d)).tocsr()
     return G, D

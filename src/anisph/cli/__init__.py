@@ -14,6 +14,7 @@ import sys
 from collections.abc import Sequence
 
 from .. import __version__
+from ..exceptions import SolverError
 
 COMMANDS = ("run", "converge", "solve", "monotonicity")
 
@@ -61,6 +62,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, TypeError, FileNotFoundError) as exc:
         print(f"anisph {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except SolverError as exc:
+        print(f"anisph {args.command}: solver error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("anisph: interrupted", file=sys.stderr)
         return 130

@@ -37,3 +37,15 @@ def _default(obj: Any) -> Any:
 def to_json(obj: Any) -> str:
     """JSON text of ``obj`` with numpy scalars and arrays converted."""
     return json.dumps(obj, indent=2, default=_default)
+
+
+def parse_levels(text: str) -> list[int]:
+    """Comma-separated refinement levels ("20,40,80") as integers; ValueError with the expected form otherwise."""
+    parts = [part.strip() for part in str(text).split(",")]
+    try:
+        levels = [int(part) for part in parts]
+    except ValueError:
+        raise ValueError(f"--levels must be comma-separated integers such as 20,40,80, got {text!r}") from None
+    if len(levels) < 2:
+        raise ValueError(f"--levels needs at least 2 levels for a rate, got {text!r}")
+    return levels

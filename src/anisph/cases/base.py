@@ -1,0 +1,203 @@
+"""The shape of a manufactured case, and the smooth exact pressures the cases share.
+
+A case is a boundary-value problem -div(M grad p) = g on a box whose exact pressure p is known:
+it gives p, the flux u = -M grad p and the source g = -div(M grad p), every derivative written by
+hand (the tests check them by finite differences), and builds the :class:`anisph.Problem` on a
+cloud with Dirichlet data p on its boundary particles.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..cloud import ParticleCloud
+from ..problem import Problem
+from ..tensors import TensorField
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Case:
+    """Base class of the manufactured cases (small frozen dataclasses; their fields are the options).
+
+    Subclasses set the class attributes ``name`` (the registry name) and ``dim`` and define
+    :attr:`tensor_label` (the mobility's name in reports: "D", "N", "K", ...), :meth:`pressure`,
+    :meth:`gradient`, :meth:`mobility_values` and :meth:`source`. The domain is the box
+    [lower, upper], the unit box unless a subclass says otherwise.
+    """
+
+    name: ClassVar[str] = ""
+    dim: ClassVar[int] = 2
+
+    @property
+    def tensor_label(self) -> str:
+        raise NotImplementedError
+
+    @property
+    def lower(self) -> tuple[float, ...]:
+        return (0.0,) * self.dim
+
+    @property
+    def upper(self) -> tuple[float, ...]:
+        return (1.0,) * self.dim
+
+    @property
+    def label(self) -> str:
+        """A one-line description: name and tensor."""
+        return f"{self.name} (tensor {self.tensor_label})"
+
+    def pressure(self, points: Array) -> Array:
+        """Exact pressure p, (N,)."""
+        raise NotImplementedError
+
+    def gradient(self, points: Array) -> Array:
+        """Exact grad p, (N, d)."""
+        raise NotImplementedError
+
+    def mobility_values(self, points: Array) -> Array:
+        """M at the points, (N, d, d)."""
+        raise NotImplementedError
+
+    def source(self, points: Array) -> Array:
+        """g = -div(M grad p), (N,)."""
+        raise NotImplementedError
+
+    @property
+    def mobility(self) -> TensorField:
+        """The mobility as a :class:`TensorField` (evaluated and validated SPD on the cloud)."""
+        return TensorField.from_callable(self.mobility_values)
+
+    def flux(self, points: Array) -> Array:
+        """Exact flux u = -M grad p, (N, d)."""
+        pts = as_points(points, self.dim)
+        return -np.einsum("nab,nb->na", self.mobility_values(pts), self.gradient(pts))
+
+    def problem(self, cloud: ParticleCloud) -> Problem:
+        """The Dirichlet problem on ``cloud``: source g, p = p_exact on the boundary particles, exact p and u attached."""
+        if not isinstance(cloud, ParticleCloud):
+            raise TypeError(f"cloud must be a ParticleCloud, got {type(cloud).__name__}")
+        if cloud.dim != self.dim:
+            raise ValueError(f"case {self.name!r} is {self.dim}D, the cloud is {cloud.dim}D")
+        return Problem(
+            cloud,
+            mobility=self.mobility,
+            source=self.source,
+            dirichlet=self.pressure,
+            exact_pressure=self.pressure,
+            exact_flux=self.flux,
+            name=self.label,
+        )
+
+
+@dataclass(frozen=True)
+class ConstantTensorCase(Case):
+    """A case with a constant mobility M and a smooth p: g = -M : H with H the hand-written Hessian.
+
+    Subclasses define :meth:`constant_tensor` and :meth:`exact` (value, gradient and Hessian of p at once).
+    """
+
+    def constant_tensor(self) -> Array:
+        """The constant (d, d) mobility."""
+        raise NotImplementedError
+
+    def exact(self, points: Array) -> tuple[Array, Array, Array]:
+        """p (N,), grad p (N, d) and its Hessian (N, d, d)."""
+        raise NotImplementedError
+
+    def pressure(self, points: Array) -> Array:
+        return self.exact(as_points(points, self.dim))[0]
+
+    def gradient(self, points: Array) -> Array:
+        return self.exact(as_points(points, self.dim))[1]
+
+    def hessian(self, points: Array) -> Array:
+        """Exact Hessian of p, (N, d, d)."""
+        return self.exact(as_points(points, self.dim))[2]
+
+    @property
+    def mobility(self) -> TensorField:
+        return TensorField.constant(self.constant_tensor())
+
+    def mobility_values(self, points: Array) -> Array:
+        pts = as_points(points, self.dim)
+        return np.broadcast_to(self.constant_tensor(), (pts.shape[0], self.dim, self.dim))
+
+    def source(self, points: Array) -> Array:
+        return -np.einsum("ab,nab->n", self.constant_tensor(), self.hessian(points))
+
+
+def check_choice(value: str, known: tuple[str, ...] | list[str], what: str, case: str) -> None:
+    """ValueError unless ``value`` is one of ``known`` (a case option)."""
+    if value not in known:
+        raise ValueError(f"{what} {value!r} is unknown for case {case!r}; known: {', '.join(known)}")
+
+
+def as_points(points: Array, dim: int) -> Array:
+    """``points`` as a float (N, dim) array (ValueError naming the shape otherwise)."""
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != dim:
+        raise ValueError(f"points must have shape (N, {dim}), got {pts.shape}")
+    return pts
+
+
+def sin_product(points: Array) -> tuple[Array, Array, Array]:
+    """p = prod_k sin(pi x_k) with its gradient and Hessian: (N,), (N, d), (N, d, d)."""
+    s = np.sin(math.pi * points)
+    c = np.cos(math.pi * points)
+    n, d = points.shape
+    value = np.prod(s, axis=1)
+    grad = np.empty((n, d))
+    hess = np.empty((n, d, d))
+    for a in range(d):
+        others = np.prod(np.delete(s, a, axis=1), axis=1)
+        grad[:, a] = math.pi * c[:, a] * others
+        hess[:, a, a] = -(math.pi**2) * value
+        for b in range(a + 1, d):
+            rest = np.prod(np.delete(s, (a, b), axis=1), axis=1)
+            hess[:, a, b] = hess[:, b, a] = math.pi**2 * c[:, a] * c[:, b] * rest
+    return value, grad, hess
+
+
+def fvca_solution(points: Array) -> tuple[Array, Array, Array]:
+    """p = sin((1-x)(1-y)) + (1-x)^3 (1-y)^2 (2D) with its gradient and Hessian.
+
+    With a = 1-x, b = 1-y: p_x = -(b cos(ab) + 3 a^2 b^2), p_y = -(a cos(ab) + 2 a^3 b),
+    p_xx = -b^2 sin(ab) + 6 a b^2, p_yy = -a^2 sin(ab) + 2 a^3, p_xy = cos(ab) - ab sin(ab) + 6 a^2 b.
+    """
+    a = 1.0 - points[:, 0]
+    b = 1.0 - points[:, 1]
+    s = np.sin(a * b)
+    c = np.cos(a * b)
+    value = s + a**3 * b**2
+    grad = np.stack([-(b * c + 3.0 * a**2 * b**2), -(a * c + 2.0 * a**3 * b)], axis=1)
+    hxy = c - a * b * s + 6.0 * a**2 * b
+    hess = np.empty((len(a), 2, 2))
+    hess[:, 0, 0] = -(b**2) * s + 6.0 * a * b**2
+    hess[:, 1, 1] = -(a**2) * s + 2.0 * a**3
+    hess[:, 0, 1] = hess[:, 1, 0] = hxy
+    return value, grad, hess
+
+
+def bubble(points: Array) -> tuple[Array, Array, Array]:
+    """p = 16 x(1-x) y(1-y) (2D) with its gradient and Hessian.
+
+    p_x = 16 (1-2x) y(1-y), p_y = 16 x(1-x) (1-2y), p_xx = -32 y(1-y), p_yy = -32 x(1-x),
+    p_xy = 16 (1-2x)(1-2y).
+    """
+    x = points[:, 0]
+    y = points[:, 1]
+    qx = x * (1.0 - x)
+    qy = y * (1.0 - y)
+    value = 16.0 * qx * qy
+    grad = np.stack([16.0 * (1.0 - 2.0 * x) * qy, 16.0 * qx * (1.0 - 2.0 * y)], axis=1)
+    hess = np.empty((len(x), 2, 2))
+    hess[:, 0, 0] = -32.0 * qy
+    hess[:, 1, 1] = -32.0 * qx
+    hess[:, 0, 1] = hess[:, 1, 0] = 16.0 * (1.0 - 2.0 * x) * (1.0 - 2.0 * y)
+    return value, grad, hess

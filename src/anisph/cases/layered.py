@@ -1,0 +1,135 @@
+"""Heterogeneous media with exact solutions: a layered medium and a smooth full-tensor field.
+
+"layered": isotropic m(x) constant in layers x_{k-1} <= x < x_k (default interfaces 1/4, 3/4,
+mobilities 1, 10, 2 — a contrast of 10), and p = p0 - q Phi(x) + c y with Phi(x) = int_0^x ds / m(s).
+Then p is continuous and piecewise linear, the flux u = -m grad p = (q, -m(x) c) has a continuous
+normal component u_x = q across every interface (its tangential component jumps, as it physically
+should) and g = 0. A particle on an interface belongs to the layer on its right. The default
+interfaces lie on the lattice points of every level n divisible by 4, so that the interface sits
+at the same place relative to the particles at every level: kernel-sum schemes then converge at
+first order in pressure (the jump lies inside the support), and the flux, whose tangential part
+jumps, at about h^(1/2) in L2. Interfaces between lattice points give rates that oscillate with the
+interface's offset from level to level.
+
+"smooth-heterogeneous": M(x, y) = [[2 + y sin(pi x), x y / 2], [x y / 2, 1 + x^2]] (SPD on the unit
+square: M_xx >= 2, M_yy >= 1, |M_xy| <= 1/2), p = sin(pi x) sin(pi y) and
+g = -(M : H + (div M) . grad p) with (div M)_a = sum_b d_b M_ab, i.e.
+(div M)_x = pi y cos(pi x) + x / 2, (div M)_y = y / 2. It exercises the (div M) . grad p term that a
+scheme approximating M : grad grad p alone misses (METHOD §5.4).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from .base import Array, Case, as_points, sin_product
+
+
+@dataclass(frozen=True)
+class LayeredCase(Case):
+    """Layers in x with piecewise-constant isotropic mobility and an exact piecewise-linear pressure.
+
+    Parameters
+    ----------
+    interfaces : increasing x positions inside (0, 1) of the layer interfaces
+    mobilities : one positive m per layer (len(interfaces) + 1)
+    q : the x-flux, continuous across the layers
+    c : the y-slope of p
+    p0 : p at x = 0, y = 0
+    """
+
+    interfaces: tuple[float, ...] = (0.25, 0.75)
+    mobilities: tuple[float, ...] = (1.0, 10.0, 2.0)
+    q: float = 1.0
+    c: float = 0.5
+    p0: float = 1.0
+
+    name: ClassVar[str] = "layered"
+    dim: ClassVar[int] = 2
+
+    def __post_init__(self) -> None:
+        x = np.asarray(self.interfaces, dtype=np.float64)
+        m = np.asarray(self.mobilities, dtype=np.float64)
+        if x.ndim != 1 or not ((x > 0) & (x < 1)).all() or (np.diff(x) <= 0).any():
+            raise ValueError(f"interfaces must be increasing positions inside (0, 1), got {self.interfaces}")
+        if m.shape != (x.size + 1,):
+            raise ValueError(f"mobilities must give {x.size + 1} values (one per layer), got {self.mobilities}")
+        if not (np.isfinite(m).all() and (m > 0).all()):
+            raise ValueError(f"mobilities must be positive and finite, got {self.mobilities}")
+
+    @property
+    def tensor_label(self) -> str:
+        return "layered m(x)"
+
+    def _layer(self, x: Array) -> Array:
+        return np.searchsorted(np.asarray(self.interfaces), x, side="right")
+
+    def scalar_mobility(self, points: Array) -> Array:
+        """m at the points, (N,)."""
+        pts = as_points(points, self.dim)
+        return np.asarray(self.mobilities)[self._layer(pts[:, 0])]
+
+    def _phi(self, x: Array) -> Array:
+        edges = np.concatenate([[0.0], self.interfaces])
+        inv_m = 1.0 / np.asarray(self.mobilities)
+        widths = np.diff(np.concatenate([edges, [1.0]]))
+        start = np.concatenate([[0.0], np.cumsum(widths * inv_m)[:-1]])
+        k = self._layer(x)
+        return start[k] + (x - edges[k]) * inv_m[k]
+
+    def pressure(self, points: Array) -> Array:
+        pts = as_points(points, self.dim)
+        return self.p0 - self.q * self._phi(pts[:, 0]) + self.c * pts[:, 1]
+
+    def gradient(self, points: Array) -> Array:
+        pts = as_points(points, self.dim)
+        return np.stack([-self.q / self.scalar_mobility(pts), np.full(len(pts), self.c)], axis=1)
+
+    def mobility_values(self, points: Array) -> Array:
+        return self.scalar_mobility(points)[:, None, None] * np.eye(2)[None]
+
+    def source(self, points: Array) -> Array:
+        return np.zeros(as_points(points, self.dim).shape[0])
+
+
+@dataclass(frozen=True)
+class SmoothHeterogeneousCase(Case):
+    """A smooth full-tensor field M(x, y) with p = sin(pi x) sin(pi y); g includes (div M) . grad p."""
+
+    name: ClassVar[str] = "smooth-heterogeneous"
+    dim: ClassVar[int] = 2
+
+    @property
+    def tensor_label(self) -> str:
+        return "M(x,y)"
+
+    def pressure(self, points: Array) -> Array:
+        return sin_product(as_points(points, self.dim))[0]
+
+    def gradient(self, points: Array) -> Array:
+        return sin_product(as_points(points, self.dim))[1]
+
+    def mobility_values(self, points: Array) -> Array:
+        pts = as_points(points, self.dim)
+        x, y = pts[:, 0], pts[:, 1]
+        out = np.empty((len(pts), 2, 2))
+        out[:, 0, 0] = 2.0 + y * np.sin(math.pi * x)
+        out[:, 1, 1] = 1.0 + x**2
+        out[:, 0, 1] = out[:, 1, 0] = 0.5 * x * y
+        return out
+
+    def tensor_divergence(self, points: Array) -> Array:
+        """(div M)_a = sum_b d_b M_ab, (N, 2)."""
+        pts = as_points(points, self.dim)
+        x, y = pts[:, 0], pts[:, 1]
+        return np.stack([math.pi * y * np.cos(math.pi * x) + 0.5 * x, 0.5 * y], axis=1)
+
+    def source(self, points: Array) -> Array:
+        pts = as_points(points, self.dim)
+        _, grad, hess = sin_product(pts)
+        m = self.mobility_values(pts)
+        return -(np.einsum("nab,nab->n", m, hess) + np.einsum("na,na->n", self.tensor_divergence(pts), grad))

@@ -1,0 +1,146 @@
+"""Full-moment tensor-corrected kernel-sum operator (Fatehi-Manzari type, METHOD §5.4).
+
+    (L p)_I = sum_J w_IJ (p_J - p_I) - (sum_J w_IJ x_IJ) . <grad p>_I + (div M)_I . <grad p>_I,
+    w_IJ = 2 V_J F_IJ e_IJ . B_I . e_IJ,
+    B_I symmetric with sum_ab B_ab T_I^{cdab} = M_I^{cd},  T_I^{abcd} = sum_J V_J F_IJ x^a x^b x^c x^d / r_IJ^2.
+
+By construction sum_J w_IJ x_IJ^T A x_IJ = 2 tr(M_I A) on any cloud; the first-moment correction
+makes the row exact for linear p, so it is exact for quadratic p with constant M wherever the odd
+moments of the stencil vanish (lattice interior) and consistent to second order on smooth maps; it
+is not consistent on randomly perturbed clouds. For heterogeneous M the sum approximates M : grad
+grad p only, hence the (div M) . grad p term (div M from the corrected divergence of M's rows;
+skipped for a constant field). Its stencil is that of the pairs (2h). Signs: on a lattice at
+anisotropy 2 the interior rows are a Z-pattern; from anisotropy 10 (40 degrees) some w_IJ are
+negative, and next to a truncated support the first-moment correction carries both signs.
+"""
+
+from __future__ import annotations
+
+from itertools import combinations_with_replacement
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from ..assembly import difference_matrix, row_sums
+from ..sph import Geometry
+from ..tensors import TensorField
+
+MOMENT_RCOND_MIN = 1e-10
+"""Smallest accepted ratio of extreme eigenvalues of a particle's (symmetric) moment system."""
+
+
+def _quadratic_monomials(geometry: Geometry) -> tuple[list[tuple[int, int]], list[NDArray[np.float64]]]:
+    """The index pairs (a, b), a <= b, and the per-pair monomials x^a x^b, each a contiguous (P,) array."""
+    x = geometry.pairs.x
+    columns = [np.ascontiguousarray(x[:, a]) for a in range(geometry.dim)]
+    index = list(combinations_with_replacement(range(geometry.dim), 2))
+    return index, [columns[a] * columns[b] for a, b in index]
+
+
+def _solve_moments(
+    geometry: Geometry,
+    tensors: NDArray[np.float64],
+    index: list[tuple[int, int]],
+    monomials: list[NDArray[np.float64]],
+) -> NDArray[np.float64]:
+    """The unknowns B_ab, a <= b, as (N, k): see :func:`moment_coefficients`."""
+    d = geometry.dim
+    n = geometry.n
+    t = np.asarray(tensors, dtype=np.float64)
+    if t.shape not in ((n, d, d), (d, d)):
+        raise ValueError(f"tensors must have shape ({n}, {d}, {d}) or ({d}, {d}), got {t.shape}")
+    pairs = geometry.pairs
+    base = geometry.vf / pairs.r**2
+    mult = np.array([1.0 if a == b else 2.0 for a, b in index])
+    k = len(index)
+
+    # T^{abce} depends on the sorted index tuple only: 5 distinct sums in 2D, 15 in 3D.
+    quartic: dict[tuple[int, ...], NDArray[np.float64]] = {}
+    buffer = np.empty(len(pairs))
+    system = np.empty((n, k, k))
+    for p, (c, e) in enumerate(index):
+        for q in range(p, k):
+            key = tuple(sorted(index[q] + (c, e)))
+            if key not in quartic:
+                np.multiply(monomials[p], monomials[q], out=buffer)
+                buffer *= base
+                quartic[key] = row_sums(pairs, buffer)
+            system[:, p, q] = system[:, q, p] = mult[p] * mult[q] * quartic[key]
+    if t.ndim == 2:
+        rhs = np.broadcast_to(np.array([mult[p] * t[c, e] for p, (c, e) in enumerate(index)]), (n, k))
+    else:
+        rhs = np.stack([mult[p] * t[:, c, e] for p, (c, e) in enumerate(index)], axis=1)
+
+    lam = np.linalg.eigvalsh(system)
+    bad = np.flatnonzero(~(lam[:, 0] > MOMENT_RCOND_MIN * lam[:, -1]))
+    if bad.size:
+        j = int(bad[0])
+        raise ValueError(
+            f"cloud: {bad.size} particle(s) have a singular fourth-moment system T_I (full-moment scheme); "
+            f"first: particle {j} at {geometry.cloud.points[j].tolist()} with {int(pairs.counts[j])} neighbours "
+            f"within 2h = {geometry.kernel.support * geometry.h:.4g}; indices {bad[:10].tolist()}"
+            f"{' ...' if bad.size > 10 else ''}. Increase eta or check the cloud for collinear particles."
+        )
+    return np.linalg.solve(system, rhs[..., None])[..., 0]
+
+
+def moment_coefficients(geometry: Geometry, tensors: NDArray[np.float64]) -> NDArray[np.float64]:
+    """B_I (N, d, d), symmetric, solving sum_ab B_ab T_I^{cdab} = M_I^{cd} for every particle.
+
+    ``tensors`` is (N, d, d) or one constant (d, d). The d(d+1)/2 unknowns B_ab (a <= b) solve the
+    symmetric system sum_(a<=b) mu_cd mu_ab T^{cdab} B_ab = mu_cd M^{cd}, mu = 1 on and 2 off the
+    diagonal (the off-diagonal unknown stands for B_ab and B_ba), batched over particles. Raises
+    ValueError naming the particles whose system is singular or ill-conditioned (too few or
+    degenerate neighbours).
+    """
+    index, monomials = _quadratic_monomials(geometry)
+    sol = _solve_moments(geometry, tensors, index, monomials)
+    d = geometry.dim
+    out = np.empty((geometry.n, d, d))
+    for p, (a, b) in enumerate(index):
+        out[:, a, b] = out[:, b, a] = sol[:, p]
+    return out
+
+
+def assemble(
+    geometry: Geometry,
+    mobility: TensorField,
+    info: dict[str, Any] | None = None,
+) -> sp.csr_matrix:
+    """Full-moment operator: (L p)_I = sum_J w_IJ (p_J - p_I) + ((div M)_I - sum_J w_IJ x_IJ) . <grad p>_I.
+
+    Parameters
+    ----------
+    geometry : Geometry
+        Cloud, pairs and kernel at h = eta dx (support 2h).
+    mobility : TensorField
+        The full tensor M; (div M) is added unless the field is constant.
+    info : dict, optional
+        Filled with ``scheme``, ``divergence_term`` (whether (div M) . grad p was added) and ``nnz``.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix, (N, N)
+    """
+    pairs = geometry.pairs
+    counts = pairs.counts
+    tensors = mobility.evaluate(geometry.cloud.points)
+    index, monomials = _quadratic_monomials(geometry)
+    sol = _solve_moments(geometry, tensors[0] if mobility.is_constant else tensors, index, monomials)
+    # w_IJ = 2 V_J F_IJ / r^2 sum_(a<=b) mu_ab B_I,ab x^a x^b; pairs are sorted by I, so per-particle
+    # values reach their pairs by np.repeat (a contiguous copy) rather than a gather at pairs.i.
+    w = np.zeros(len(pairs))
+    for p, (a, b) in enumerate(index):
+        w += np.repeat((1.0 if a == b else 2.0) * sol[:, p], counts) * monomials[p]
+    del monomials
+    w *= 2.0 * geometry.vf / pairs.r**2
+    correction = -row_sums(pairs, w[:, None] * pairs.x)
+    if not mobility.is_constant:
+        correction += geometry.tensor_divergence(tensors)
+    w += np.einsum("pk,pk->p", np.repeat(correction, counts, axis=0), geometry.gradient_weights)
+    matrix = difference_matrix(geometry.pattern, pairs, w)
+    if info is not None:
+        info.update(scheme="full-moment", divergence_term=not mobility.is_constant, nnz=matrix.nnz)
+    return matrix

@@ -1,0 +1,108 @@
+"""Schwaiger (2008)-type corrected kernel-sum Laplacian for a scalar mobility (METHOD §5.2).
+
+    (L p)_I = kappa_I [ sum_J V_J c_IJ F_IJ (p_J - p_I) - 2 m_I N_I . <grad p>_I ],
+    kappa_I = d / tr Gamma_I,   N_I = sum_J V_J F_IJ x_IJ,
+
+with m = tr M / d and c_IJ the pair mean of :func:`anisph.tensors.pair_coefficient`. kappa removes
+the lattice bias of Brookshaw, the N-term its first-moment error next to a truncated support. The
+N-term uses 2 m_I N_I, not the c-weighted moment, so that the physical grad m . grad p carried by
+c_IJ survives for variable m. The N-term has no sign: the M-matrix property is lost. The
+normalised-only variant (kappa, no N-term) keeps it but keeps the first-moment error too.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from ..assembly import difference_matrix
+from ..sph import Geometry
+from ..tensors import TensorField, pair_coefficient
+
+
+def normalisation(geometry: Geometry) -> NDArray[np.float64]:
+    """kappa_I = d / tr Gamma_I, (N,); ValueError naming the particles with tr Gamma_I = 0 (no neighbours)."""
+    trace = np.trace(geometry.gamma, axis1=1, axis2=2)
+    bad = np.flatnonzero(~(trace > 0))
+    if bad.size:
+        k = int(bad[0])
+        raise ValueError(
+            f"cloud: {bad.size} particle(s) have no neighbours within 2h = {geometry.kernel.support * geometry.h:.4g} "
+            f"(tr Gamma = 0); first: particle {k} at {geometry.cloud.points[k].tolist()}; increase eta"
+        )
+    return geometry.dim / trace
+
+
+def spherical_coefficients(
+    geometry: Geometry,
+    m: NDArray[np.float64],
+    mean: str = "harmonic",
+    normalised_only: bool = False,
+) -> NDArray[np.float64]:
+    """Pair coefficients a_IJ (P,) of the spherical operator for the scalar field m (N,).
+
+    a_IJ = kappa_I (V_J c_IJ F_IJ - 2 m_I N_I . V_J g~_IJ); the N-term is dropped when
+    ``normalised_only``. With them (L p)_I = sum_J a_IJ (p_J - p_I).
+    """
+    m = np.asarray(m, dtype=np.float64)
+    if m.shape != (geometry.n,):
+        raise ValueError(f"m must have shape ({geometry.n},), got {m.shape}")
+    if not (np.isfinite(m).all() and (m > 0).all()):
+        k = int(np.argmax(~(np.isfinite(m) & (m > 0))))
+        raise ValueError(f"m must be positive and finite; particle {k} has m = {m[k]}")
+    pairs = geometry.pairs
+    counts = pairs.counts
+    coeff = geometry.vf * pair_coefficient(m, pairs.i, pairs.j, mean)
+    # Pairs are sorted by I: per-particle values reach their pairs by np.repeat, not a gather.
+    if not normalised_only:
+        moment = 2.0 * m[:, None] * geometry.first_moment
+        coeff -= np.einsum("pk,pk->p", np.repeat(moment, counts, axis=0), geometry.gradient_weights)
+    coeff *= np.repeat(normalisation(geometry), counts)
+    return coeff
+
+
+def spherical_operator(
+    geometry: Geometry,
+    m: NDArray[np.float64],
+    mean: str = "harmonic",
+    normalised_only: bool = False,
+) -> sp.csr_matrix:
+    """(L p)_I = kappa_I [ sum_J V_J c_IJ F_IJ (p_J - p_I) - 2 m_I N_I . <grad p>_I ] for m (N,), CSR (N, N)."""
+    coeff = spherical_coefficients(geometry, m, mean=mean, normalised_only=normalised_only)
+    return difference_matrix(geometry.pattern, geometry.pairs, coeff)
+
+
+def assemble(
+    geometry: Geometry,
+    mobility: TensorField,
+    info: dict[str, Any] | None = None,
+    mean: str = "harmonic",
+    normalised_only: bool = False,
+) -> sp.csr_matrix:
+    """Schwaiger operator: (L p)_I = kappa_I [ sum_J V_J c_IJ F_IJ (p_J - p_I) - 2 m_I N_I . <grad p>_I ].
+
+    Parameters
+    ----------
+    geometry : Geometry
+        Cloud, pairs and kernel at h = eta dx (support 2h).
+    mobility : TensorField
+        Only its spherical part m = tr M / d enters.
+    info : dict, optional
+        Filled with ``scheme``, ``mean``, ``normalised_only`` and ``nnz``.
+    mean : "harmonic" (default) or "arithmetic"
+        Pair mean c_IJ (see :func:`anisph.tensors.pair_coefficient`).
+    normalised_only : bool
+        Keep kappa, drop the N-term: an M-matrix, not consistent next to a truncated support.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix, (N, N)
+    """
+    m = mobility.scalar(geometry.cloud.points)
+    matrix = spherical_operator(geometry, m, mean=mean, normalised_only=normalised_only)
+    if info is not None:
+        info.update(scheme="schwaiger", mean=mean, normalised_only=bool(normalised_only), nnz=matrix.nnz)
+    return matrix
