@@ -148,14 +148,15 @@ def test_centroid_is_not_the_vertex_mean_on_distorted_quadrangles():
 def test_fvca5_clouds_converge_on_test_1_1():
     """FVCA5 test 1.1 on the triangle meshes 1_1, 1_2, 1_3: the reader's clouds carry a second-order solve.
 
-    Measured (Lukyanov–Vuik, eta 2): alpha_p 1.74 with split boundary volumes, 1.95 with Shepard ones.
+    Measured (Lukyanov–Vuik, eta 2, SPH gradient): alpha_p 1.74 with split boundary volumes, 1.95 with
+    Shepard ones.
     """
     case = get_case("fvca5-1.1")
     for volumes, floor in (("split", 1.6), ("shepard", 1.8)):
         h, e_p = [], []
         for name in ("mesh1_1", "mesh1_2", "mesh1_3"):
             cloud = read_fvca5(name, boundary_volumes=volumes)
-            solution = anisph.solve(case.problem(cloud))
+            solution = anisph.solve(case.problem(cloud), gradient="sph")
             h.append(cloud.spacing)
             e_p.append(anisph.errors(solution)["e_p"])
         rate = np.polyfit(np.log(h), np.log(e_p), 1)[0]

@@ -39,7 +39,13 @@ def by_key(results):
 
 @pytest.fixture(scope="module")
 def uniform():
-    return by_key(convergence_studies([SEED_D, SEED_N], ["lukyanov-vuik", "full-moment"], "uniform", LEVELS))
+    """The talk's schemes as specified: the corrected SPH gradient in the correction terms."""
+    return by_key(convergence_studies([SEED_D, SEED_N], ["lukyanov-vuik", "full-moment"], "uniform", LEVELS, gradient="sph"))
+
+
+@pytest.fixture(scope="module")
+def uniform_quadratic():
+    return by_key(convergence_studies([SEED_D, SEED_N], ["lukyanov-vuik", "full-moment"], "uniform", LEVELS, gradient="quadratic"))
 
 
 @pytest.fixture(scope="module")
@@ -225,6 +231,19 @@ def test_uniform_lattice_pressure_is_second_order(uniform, tensor, scheme):
     res = uniform[(tensor, scheme)]
     assert 1.9 <= res.rates["p"] <= UPPER
     assert res.errors[-1].e_p < 2e-3
+
+
+@pytest.mark.parametrize("tensor", ["D", "N"])
+@pytest.mark.parametrize("scheme", ["lukyanov-vuik", "full-moment"])
+def test_uniform_lattice_quadratic_gradient_is_smaller_at_every_level(uniform, uniform_quadratic, tensor, scheme):
+    """The least-squares gradient (the solve default) removes the boundary-layer error of the SPH one.
+
+    Its errors start lower, so the 20-40-80 slope is a little under 2 (measured 1.89-1.93; 20-160: 1.94).
+    """
+    sph, quad = uniform[(tensor, scheme)], uniform_quadratic[(tensor, scheme)]
+    assert quad.rates["p"] >= 1.85 and quad.rates["u"] >= 1.9
+    for a, b in zip(sph.errors, quad.errors):
+        assert b.e_p < a.e_p
 
 
 @pytest.mark.parametrize("tensor", ["D", "N"])

@@ -14,6 +14,7 @@ import scipy.sparse.linalg as spla
 import anisph
 from anisph import monotonicity as mono
 from anisph.operators import assemble
+from anisph.solve import DEFAULT_GRADIENT
 
 SCHEMES = ("brookshaw", "schwaiger", "lukyanov-vuik", "full-moment")
 RATIOS = (1.0, 10.0, 1e3)
@@ -77,7 +78,7 @@ def test_a_cell_matches_an_independent_assembly_and_solve(result):
     R = np.array([[math.cos(t), -math.sin(t)], [math.sin(t), math.cos(t)]])
     K = R @ np.diag([1.0, 1.0 / ratio]) @ R.T
     np.testing.assert_allclose(mono.anisotropic_mobility(ratio, angle).evaluate(np.zeros((1, 2)))[0], K, atol=1e-15)
-    A = mono.identity_rows(-assemble("lukyanov-vuik", cloud, K), cloud.boundary)
+    A = mono.identity_rows(-assemble("lukyanov-vuik", cloud, K, gradient=DEFAULT_GRADIENT), cloud.boundary)
     b = np.zeros(cloud.n)
     b[cloud.boundary] = mono.fvca5_test3_dirichlet(cloud.points[cloud.boundary])
     u = spla.spsolve(A.tocsc(), b)

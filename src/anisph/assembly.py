@@ -107,11 +107,31 @@ def vector_difference_matrices(
     Returns ``(G, D)``: G is (N d, N) with rows I d + a, (G p)_(I, a) = sum_J w_IJa (p_J - p_I);
     D is (N, N d) with columns J d + a, (D q)_I = sum_J w_IJ . (q_J - q_I).
     """
-    n = pattern.n
-    d = weights.shape[1]
     ext = pattern.fill(weights, -row_sums(pairs, weights))
-    # G and D are block matrices on the pattern (d x 1 and 1 x d blocks = the rows of ext): scipy's
-    # BSR -> CSR conversion lays the components out in C, 10-50x faster than a numpy scatter.
-    G = sp.bsr_matrix((ext[:, :, None], pattern.indices, pattern.indptr), shape=(n * d, n)).tocsr()
-    D = sp.bsr_matrix((ext[:, None, :], pattern.indices, pattern.indptr), shape=(n, n * d)).tocsr()
-    return G, D
+    return _gradient_shaped(pattern, ext), _divergence_shaped(pattern, ext)
+
+
+def gradient_difference_matrix(
+    pattern: StencilPattern, pairs: Pairs, weights: NDArray[np.float64]
+) -> sp.csr_matrix:
+    """G alone of :func:`vector_difference_matrices`: (G p)_(I d + a) = sum_J w_IJa (p_J - p_I), (N d, N)."""
+    return _gradient_shaped(pattern, pattern.fill(weights, -row_sums(pairs, weights)))
+
+
+def divergence_difference_matrix(
+    pattern: StencilPattern, pairs: Pairs, weights: NDArray[np.float64]
+) -> sp.csr_matrix:
+    """D alone of :func:`vector_difference_matrices`: (D q)_I = sum_J w_IJ . (q_J - q_I), (N, N d)."""
+    return _divergence_shaped(pattern, pattern.fill(weights, -row_sums(pairs, weights)))
+
+
+# G and D are block matrices on the pattern (d x 1 and 1 x d blocks = the rows of ext): scipy's
+# BSR -> CSR conversion lays the components out in C, 10-50x faster than a numpy scatter.
+def _gradient_shaped(pattern: StencilPattern, ext: NDArray[np.float64]) -> sp.csr_matrix:
+    n, d = pattern.n, ext.shape[1]
+    return sp.bsr_matrix((ext[:, :, None], pattern.indices, pattern.indptr), shape=(n * d, n)).tocsr()
+
+
+def _divergence_shaped(pattern: StencilPattern, ext: NDArray[np.float64]) -> sp.csr_matrix:
+    n, d = pattern.n, ext.shape[1]
+    return sp.bsr_matrix((ext[:, None, :], pattern.indices, pattern.indptr), shape=(n, n * d)).tocsr()

@@ -67,7 +67,7 @@ from .expressions import Expression, parse, parse_condition
 from .kernels import KERNELS
 from .operators import DEFAULT_SCHEME, scheme_module
 from .problem import Problem
-from .reconstruction import GRADIENTS
+from .sph import GRADIENTS
 from .solvers import KRYLOV, SOLVERS
 from .tensors import TensorField
 

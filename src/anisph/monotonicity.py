@@ -33,6 +33,7 @@ from .cloud import DEFAULT_ETA, ParticleCloud, lattice
 from .exceptions import AnisphWarning
 from .kernels import Kernel
 from .problem import Problem
+from .solve import DEFAULT_GRADIENT
 from .solve import solve as solve_problem
 from .sph import Geometry
 from .tensors import TensorField
@@ -1121,6 +1122,7 @@ def sweep(
     scheme_options: dict[str, dict[str, Any]] | None = None,
     dmp_tol: float = DMP_TOL,
     case: str = "fvca5-3",
+    gradient: str = DEFAULT_GRADIENT,
 ) -> SweepResult:
     """Wrong-sign share of A and DMP overshoot max(umax - 1, -umin, 0) per scheme x ratio x angle, K = R diag(1, 1/ratio) R^T.
 
@@ -1137,6 +1139,7 @@ def sweep(
     angles : sequence of angles in degrees (default :data:`SWEEP_ANGLES`)
     n : lattice intervals per axis, >= 4
     eta, kernel : smoothing length h / dx and kernel
+    gradient : the schemes' <grad p> ("quadratic", the solve default, or "sph"), see :class:`Geometry`
     progress : callable receiving one line per cell
     solver : linear solver of :func:`anisph.solve` ("direct" by default: exact up to rounding)
     scheme_options : {scheme: options}; replaces :data:`SWEEP_SCHEME_OPTIONS` where given
@@ -1185,7 +1188,7 @@ def sweep(
     else:
         cloud = lattice((int(n) + 1, int(n) + 1))
         check_mask = cloud.interior
-    geometry = Geometry(cloud, eta, kernel)
+    geometry = Geometry(cloud, eta, kernel, gradient)
     shape = (len(names), len(ratio_axis), len(angle_axis))
     values: dict[str, NDArray[Any]] = {
         name: np.zeros(shape, dtype=bool if name == "is_m_matrix" else np.int64 if name in

@@ -6,14 +6,25 @@ matrix, with ``indptr``), ``x[p] = r_J - r_I`` and ``r[p] = |x[p]|`` for pair ``
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.sparse._sparsetools import coo_tocsr
 from scipy.spatial import cKDTree
 
 INDEX_DTYPE = np.int32
 """Pair indices are int32 (half the memory of int64); clouds beyond 2^31 - 1 particles use int64."""
+
+BLOCK = 1 << 18
+"""Pairs per block of the blocked pair loops (2 MiB per float64 temporary)."""
+
+
+def pair_blocks(npairs: int) -> Iterator[slice]:
+    """Consecutive slices of at most :data:`BLOCK` pairs covering ``range(npairs)``."""
+    for start in range(0, npairs, BLOCK):
+        yield slice(start, min(start + BLOCK, npairs))
 
 
 @dataclass(frozen=True, eq=False)
@@ -27,7 +38,7 @@ class Pairs:
     indptr : (N + 1,) int64
         Pairs of particle I are ``indptr[I]:indptr[I + 1]``.
     x : (P, d) float64
-        ``r_J - r_I``.
+        ``r_J - r_I``, stored column by column (``x[:, k]`` is contiguous).
     r : (P,) float64
         ``|r_J - r_I| < radius``.
     radius : float
@@ -57,8 +68,9 @@ class Pairs:
 def neighbour_pairs(points: ArrayLike, radius: float) -> Pairs:
     """All ordered pairs (I, J), I != J, with |r_J - r_I| < radius, sorted by I.
 
-    Built from one ``cKDTree.query_pairs`` call (unordered pairs I < J), symmetrised. Coinciding
-    points (r_IJ = 0) are an input error.
+    Built from one ``cKDTree.query_pairs`` call (unordered pairs I < J), symmetrised and grouped by
+    row with a counting sort; the order of the pairs within a row is unspecified (deterministic).
+    Coinciding points (r_IJ = 0) are an input error.
 
     Parameters
     ----------
@@ -73,32 +85,61 @@ def neighbour_pairs(points: ArrayLike, radius: float) -> Pairs:
     if not (radius > 0.0 and np.isfinite(radius)):
         raise ValueError(f"radius must be positive and finite, got {radius}")
     n, dim = pts.shape
-    index_dtype = INDEX_DTYPE if n < np.iinfo(INDEX_DTYPE).max else np.int64
 
     half = cKDTree(pts).query_pairs(radius, output_type="ndarray")
-    a = half[:, 0].astype(index_dtype)
-    b = half[:, 1].astype(index_dtype)
+    npairs = 2 * len(half)
+    wide = max(n, npairs) >= np.iinfo(INDEX_DTYPE).max
+    work = np.int64 if wide else INDEX_DTYPE
+    # Both orientations grouped by row with one O(P) counting sort: scipy's own COO -> CSR kernel
+    # (private module; the public coo -> csr path also sorts every row, 3-5x slower). An argsort
+    # of i plus gathering x in that order costs several times the tree query itself.
+    rows = np.empty(npairs, dtype=work)
+    cols = np.empty(npairs, dtype=work)
+    rows[: len(half)] = cols[len(half) :] = half[:, 0]
+    rows[len(half) :] = cols[: len(half)] = half[:, 1]
     del half
-    xh = pts[b] - pts[a]
-    rh = np.sqrt(np.einsum("pk,pk->p", xh, xh))
-    if rh.size and rh.min() == 0.0:
-        k = int(np.argmin(rh))
-        raise ValueError(
-            f"points: particles {int(a[k])} and {int(b[k])} coincide at {pts[a[k]].tolist()}"
-        )
-    # query_pairs keeps r <= radius; the kernels need the strict r < 2h.
-    keep = rh < radius
-    if not keep.all():
-        a, b, xh, rh = a[keep], b[keep], xh[keep], rh[keep]
+    indptr = np.empty(n + 1, dtype=work)
+    j = np.empty(npairs, dtype=work)
+    coo_tocsr(n, n, npairs, rows, cols, np.zeros(npairs, dtype=np.int8), indptr, j, np.empty(npairs, dtype=np.int8))
+    del rows, cols
+    counts = np.diff(indptr)
+    i = np.repeat(np.arange(n, dtype=work), counts)
 
-    i = np.concatenate([a, b])
-    order = np.argsort(i, kind="stable")
-    i = i[order]
-    j = np.concatenate([b, a])[order]
-    x = np.concatenate([xh, -xh])[order]
-    r = np.concatenate([rh, rh])[order]
+    # x column by column (every consumer reads x[:, k]), block by block: block-sized temporaries
+    # are recycled by the allocator, P-sized ones cost fresh pages (more than the arithmetic).
+    xt = np.empty((dim, npairs))
+    r = np.empty(npairs)
+    coords = [np.ascontiguousarray(pts[:, k]) for k in range(dim)]
+    for blk in pair_blocks(npairs):
+        jb, ib = j[blk], i[blk]
+        for k, coord in enumerate(coords):
+            np.subtract(coord[jb], coord[ib], out=xt[k, blk])
+        np.einsum("kp,kp->p", xt[:, blk], xt[:, blk], out=r[blk])
+    np.sqrt(r, out=r)
+    if r.size and r.min() == 0.0:
+        k = int(np.argmin(r))
+        a, b = sorted((int(i[k]), int(j[k])))
+        raise ValueError(f"points: particles {a} and {b} coincide at {pts[a].tolist()}")
+    # query_pairs keeps r <= radius; the kernels need the strict r < 2h.
+    keep = r < radius
+    if not keep.all():
+        # Ties are common (lattice and boundary particles sit exactly 2h apart): compact in place,
+        # block by block, instead of copying every array (twice the peak memory).
+        m = 0
+        for blk in pair_blocks(npairs):
+            kb = keep[blk]
+            c = int(np.count_nonzero(kb))
+            for arr in (i, j, r, *xt):
+                arr[m : m + c] = arr[blk][kb]
+            m += c
+        i, j, r, xt = i[:m], j[:m], r[:m], xt[:, :m]
+        counts = np.bincount(i, minlength=n)
     indptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(i, minlength=n), out=indptr[1:])
+    np.cumsum(counts, out=indptr[1:])
+    index_dtype = np.int64 if n >= np.iinfo(INDEX_DTYPE).max else INDEX_DTYPE
+    i = i.astype(index_dtype, copy=False)
+    j = j.astype(index_dtype, copy=False)
+    x = xt.T
     for arr in (i, j, indptr, x, r):
         arr.flags.writeable = False
     return Pairs(i=i, j=j, indptr=indptr, x=x, r=r, radius=radius)

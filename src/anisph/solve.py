@@ -4,9 +4,13 @@ System rows (METHOD §6):
 
 - unknown particles: -(L_h p)_I = g_I with the chosen scheme;
 - Dirichlet particles: identity rows p_I = p_D(r_I);
-- Neumann particles: the flux balance u_h . n_I = -(M_I <grad p>_I) . n_I = q_N(r_I), with the same
-  gradient reconstruction as the flux (``flux="quadratic"``: exact for quadratic p, so the condition
-  is imposed to O(h^2); ``flux="sph"``: the corrected gradient, O(h));
+- Neumann particles: the flux balance u_h . n_I = -(M_I <grad p>_I) . n_I = q_N(r_I) with the scheme's
+  own gradient (``neumann_gradient``, by default the geometry's ``gradient``): "quadratic" imposes the
+  condition to O(h^2), "sph" to O(h). Matching the scheme matters more than the order (seed problem,
+  tensor N, lattice 16-64, alpha_p mixed / pure Neumann: lukyanov-vuik quadratic+quadratic 2.02 / 1.74,
+  sph+sph 2.15 / 1.87, mixed pairings 0.9-1.8; mfdm with quadratic rows 1.99 / 1.86, with sph rows
+  1.43 / 0.99). Known weakness: these rows have no sign structure, and at anisotropy 1e-3 with
+  no-flow boundaries (the wells case) lukyanov-vuik overshoots badly (u in [-29, 30] at n = 16);
 - pure Neumann problems: the constant is fixed by the zero-mean constraint sum_I V_I p_I = 0 through a
   Lagrange multiplier lambda that adds a uniform source to the unknown rows. lambda measures the
   incompatibility of the data; beyond ``neumann_tol`` (relative to the size of g and q_N) the problem
@@ -28,15 +32,17 @@ from .cloud import DEFAULT_ETA
 from .kernels import Kernel
 from .operators import DEFAULT_SCHEME, scheme_module
 from .problem import Problem
-from .reconstruction import gradient_weights
 from .solution import Solution
 from .solvers import solve_linear
 from .sph import Geometry
 
+DEFAULT_GRADIENT = "quadratic"
+"""The <grad p> of the correction terms and Neumann rows in :func:`solve` (see its ``gradient``)."""
+
 
 def flux_operator(geometry: Geometry, mobility: NDArray[np.float64], method: str = "quadratic") -> sp.csr_matrix:
     """Flux matrix F (N d, N): (F p)_(I d + a) = -(M_I <grad p>_I)_a with the gradient ``method``."""
-    w = gradient_weights(geometry, method)
+    w = geometry.gradient_weights_for(method)
     mw = -np.einsum("pab,pb->pa", mobility[geometry.pairs.i], w)
     return vector_difference_matrices(geometry.pattern, geometry.pairs, mw)[0]
 
@@ -44,7 +50,10 @@ def flux_operator(geometry: Geometry, mobility: NDArray[np.float64], method: str
 def system(
     problem: Problem, L: sp.csr_matrix, F: sp.csr_matrix
 ) -> tuple[sp.csr_matrix, NDArray[np.float64]]:
-    """System matrix and right-hand side: -L on unknown rows, identity on Dirichlet rows, n^T F on Neumann rows."""
+    """System matrix and right-hand side: -L on unknown rows, identity on Dirichlet rows, n^T F on Neumann rows.
+
+    ``F`` is the flux operator of the Neumann rows (see :func:`flux_operator`).
+    """
     n = problem.cloud.n
     d = problem.cloud.dim
     unknown = problem.unknown_mask.astype(np.float64)
@@ -73,6 +82,8 @@ def solve(
     maxiter: int | None = None,
     *,
     flux: str = "quadratic",
+    gradient: str = DEFAULT_GRADIENT,
+    neumann_gradient: str | None = None,
     krylov: str = "gmres",
     geometry: Geometry | None = None,
     neumann_tol: float = 0.05,
@@ -91,6 +102,14 @@ def solve(
     tol : relative residual ||b - A p|| / ||b|| that the solve must reach (checked; SolverError otherwise)
     maxiter : Krylov iteration limit
     flux : "quadratic" (least squares, exact for quadratic p) or "sph" (corrected SPH gradient)
+    gradient : the <grad p> inside the scheme's correction terms: "quadratic" (default; least squares,
+        exact for quadratic p, which keeps the corrections consistent next to the boundary and on
+        jittered clouds) or "sph" (the talk's corrected SPH gradient, the default of
+        :class:`Geometry` and :func:`anisph.assemble`). Measured on the talk's table (lukyanov-vuik,
+        eta 2, levels 20-160): alpha_p 1.94-2.04 on every row (jitter 0.3: 2.03, against 1.63 with "sph"),
+        alpha_u 1.92-1.98 on lattices and jitter 0.1 (tensor N lattice: 1.98 against 1.63).
+        Ignored when ``geometry`` is given.
+    neumann_gradient : the gradient of the Neumann flux rows, "sph" or "quadratic"; None: the geometry's
     krylov : "gmres" or "bicgstab"
     geometry : a ready Geometry of ``problem.cloud`` to reuse pairs and gradients across solves
     neumann_tol : largest relative imbalance accepted for pure Neumann data
@@ -103,7 +122,7 @@ def solve(
     say = progress or (lambda message: None)
     t_start = time.perf_counter()
     if geometry is None:
-        geometry = Geometry(problem.cloud, eta, kernel)
+        geometry = Geometry(problem.cloud, eta, kernel, gradient)
     elif geometry.cloud is not problem.cloud:
         raise ValueError("geometry was built for another cloud than problem.cloud")
     timings: dict[str, float] = {}
@@ -121,8 +140,13 @@ def solve(
 
     t0 = time.perf_counter()
     F = flux_operator(geometry, problem.mobility_values, flux)
+    neumann_gradient = geometry.gradient_method if neumann_gradient is None else neumann_gradient
+    if problem.neumann_mask.any() and neumann_gradient != flux:
+        F_neumann = flux_operator(geometry, problem.mobility_values, neumann_gradient)
+    else:
+        F_neumann = F
     timings["flux_operator"] = time.perf_counter() - t0
-    A, b = system(problem, L, F)
+    A, b = system(problem, L, F_neumann)
 
     info: dict[str, Any] = {
         "scheme": scheme,
@@ -134,6 +158,7 @@ def solve(
         "pairs": len(pairs),
         "nnz": int(A.nnz),
         "flux_method": flux,
+        "gradient": geometry.gradient_method,
     }
     if scheme_info:
         info.update(scheme_info)
@@ -143,6 +168,8 @@ def solve(
         p, lin = _solve_pure_neumann(problem, A, b, solver, tol, maxiter, krylov, neumann_tol)
     else:
         p, lin = solve_linear(A, b, solver=solver, tol=tol, maxiter=maxiter, krylov=krylov)
+    # Identity rows: an iterative solve meets them only to its tolerance; the data are known exactly.
+    p[problem.dirichlet_mask] = problem.dirichlet_values
     timings["solve"] = time.perf_counter() - t0
     say(f"solve ({lin['solver']}): {lin['iterations']} iterations, residual {lin['residual']:.2g} in {timings['solve']:.2f} s")
 

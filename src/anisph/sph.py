@@ -16,13 +16,20 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from .assembly import StencilPattern, row_sums, vector_difference_matrices
+from .assembly import StencilPattern, divergence_difference_matrix, gradient_difference_matrix, row_sums
 from .cloud import DEFAULT_ETA, ParticleCloud
 from .kernels import Kernel, get_kernel
-from .neighbours import Pairs, neighbour_pairs
+from .neighbours import Pairs, neighbour_pairs, pair_blocks
 
 RCOND_MIN = 1e-8
 """Smallest accepted reciprocal 1-norm condition number of a correction matrix C_I."""
+
+RCOND_MIN_LSQ = 1e-12
+"""Smallest accepted lambda_min / lambda_max of a least-squares normal matrix (offsets scaled by h)."""
+
+GRADIENTS = ("sph", "quadratic")
+"""Gradient reconstructions: the corrected SPH gradient (exact for linear p) and the local
+least-squares fit of gradient and Hessian together (exact for quadratic p)."""
 
 
 def _check_eta(eta: float) -> float:
@@ -77,18 +84,31 @@ class Geometry:
     eta : float
         h / dx (the smoothing length in units of the spacing; the support radius is 2h).
     kernel : "cubic", "wendland" or a Kernel instance
+    gradient : "sph" (default) or "quadratic"
+        The <grad p> of every scheme's correction terms (:attr:`gradient_weights`, G, D):
+        the corrected SPH gradient V_J C_I^{-T} g_IJ of the talk, exact for linear p, or the
+        least-squares fit of gradient and Hessian (:attr:`least_squares_gradient_weights`), exact
+        for quadratic p, which keeps the correction terms consistent next to a truncated support.
     """
 
-    def __init__(self, cloud: ParticleCloud, eta: float = DEFAULT_ETA, kernel: str | Kernel = "cubic") -> None:
+    def __init__(
+        self, cloud: ParticleCloud, eta: float = DEFAULT_ETA, kernel: str | Kernel = "cubic", gradient: str = "sph"
+    ) -> None:
         if not isinstance(cloud, ParticleCloud):
             raise TypeError(f"cloud must be a ParticleCloud, got {type(cloud).__name__}")
+        if gradient not in GRADIENTS:
+            raise ValueError(f"gradient must be one of {', '.join(GRADIENTS)}, got {gradient!r}")
         self.cloud = cloud
         self.eta = _check_eta(eta)
         self.kernel = get_kernel(kernel, cloud.dim)
         self.h = self.eta * cloud.spacing
+        self.gradient_method = gradient
 
     def __repr__(self) -> str:
-        return f"Geometry(n={self.cloud.n}, dim={self.dim}, eta={self.eta}, kernel={self.kernel.name})"
+        return (
+            f"Geometry(n={self.cloud.n}, dim={self.dim}, eta={self.eta}, kernel={self.kernel.name}, "
+            f"gradient={self.gradient_method})"
+        )
 
     @property
     def dim(self) -> int:
@@ -152,9 +172,13 @@ class Geometry:
         x = self.pairs.x
         d = self.dim
         out = np.empty((self.n, d, d))
+        vfx = np.empty(len(x))
+        term = np.empty(len(x))
         for a in range(d):
+            np.multiply(self.vf, x[:, a], out=vfx)
             for b in range(a, d):
-                out[:, a, b] = row_sums(self.pairs, self.vf * x[:, a] * x[:, b])
+                np.multiply(vfx, x[:, b], out=term)
+                out[:, a, b] = row_sums(self.pairs, term)
                 out[:, b, a] = out[:, a, b]
         return out
 
@@ -183,38 +207,97 @@ class Geometry:
     @cached_property
     def corrected_gradient(self) -> NDArray[np.float64]:
         """g~_IJ = C_I^{-T} g_IJ with g_IJ = F_IJ x_IJ, (P, d)."""
+        return self._corrected_x(self.f)
+
+    @cached_property
+    def sph_gradient_weights(self) -> NDArray[np.float64]:
+        """V_J g~_IJ, (P, d): <grad p>_I = sum_J V_J (p_J - p_I) g~_IJ, exact for linear p."""
+        return self._corrected_x(self.vf)
+
+    @cached_property
+    def least_squares_gradient_weights(self) -> NDArray[np.float64]:
+        """Least-squares gradient weights w_IJ = V_J W_IJ (A_I^{-1} phi_IJ)[:d] / h, (P, d), exact for quadratic p.
+
+        phi_IJ = (s, s_a s_b for a <= b) with s = x_IJ / h and A_I = sum_J V_J W_IJ phi_IJ phi_IJ^T:
+        the fit p_J - p_I ~ grad p . x_IJ + 1/2 x_IJ^T H x_IJ over the same neighbours. Particles whose
+        A_I is singular or ill-conditioned (too few or degenerate neighbours) raise ValueError.
+        """
+        pairs = self.pairs
+        d = self.dim
+        s = pairs.x / self.h
+        omega = self.vj * self.w
+        phi = [s[:, a] for a in range(d)] + [s[:, a] * s[:, b] for a in range(d) for b in range(a, d)]
+        k = len(phi)
+        normal = np.empty((self.n, k, k))
+        for m in range(k):
+            wphi = omega * phi[m]
+            for q in range(m, k):
+                normal[:, m, q] = row_sums(pairs, wphi * phi[q])
+                normal[:, q, m] = normal[:, m, q]
+        lam = np.linalg.eigvalsh(normal)
+        top = np.where(lam[:, -1] > 0, lam[:, -1], 1.0)
+        rcond = np.where(lam[:, -1] > 0, lam[:, 0] / top, 0.0)
+        bad = np.flatnonzero(~(rcond >= RCOND_MIN_LSQ))
+        if bad.size:
+            kk = int(bad[0])
+            raise ValueError(
+                f"cloud: {bad.size} particle(s) have too few or degenerate neighbours for the quadratic "
+                f"least-squares gradient ({k} unknowns); first: particle {kk} at {self.cloud.points[kk].tolist()} "
+                f"with {int(pairs.counts[kk])} neighbours (rcond {rcond[kk]:.2g}). Increase eta or use the 'sph' gradient."
+            )
+        inv = np.linalg.inv(normal)
+        counts = pairs.counts
+        out = np.zeros((d, len(pairs)))
+        for a in range(d):
+            for m in range(k):
+                out[a] += np.repeat(inv[:, a, m], counts) * phi[m]
+            out[a] *= omega / self.h
+        return out.T
+
+    def gradient_weights_for(self, method: str) -> NDArray[np.float64]:
+        """Pair weights (P, d) of the gradient reconstruction ``method`` ("sph" or "quadratic")."""
+        if method == "sph":
+            return self.sph_gradient_weights
+        if method == "quadratic":
+            return self.least_squares_gradient_weights
+        raise ValueError(f"gradient must be one of {', '.join(GRADIENTS)}, got {method!r}")
+
+    @property
+    def gradient_weights(self) -> NDArray[np.float64]:
+        """Weights w_IJ (P, d) of the geometry's gradient: <grad p>_I = sum_J w_IJ (p_J - p_I)."""
+        return self.gradient_weights_for(self.gradient_method)
+
+    def _corrected_x(self, scale: NDArray[np.float64]) -> NDArray[np.float64]:
+        """scale_IJ C_I^{-T} x_IJ, (P, d), stored column by column like ``pairs.x``."""
         cinv = self.correction_inverse
         i = self.pairs.i
         x = self.pairs.x
         d = self.dim
-        out = np.zeros((len(i), d))
-        for a in range(d):
-            for b in range(d):
-                out[:, a] += cinv[:, b, a][i] * x[:, b]
-            out[:, a] *= self.f
-        return out
+        entries = [[np.ascontiguousarray(cinv[:, b, a]) for b in range(d)] for a in range(d)]
+        out = np.empty((d, len(x)))
+        # Block by block: block-sized temporaries are recycled, P-sized ones cost fresh pages.
+        for blk in pair_blocks(len(x)):
+            ib, xb = i[blk], x[blk]
+            for a in range(d):
+                acc = entries[a][0][ib] * xb[:, 0]
+                for b in range(1, d):
+                    acc += entries[a][b][ib] * xb[:, b]
+                np.multiply(acc, scale[blk], out=out[a, blk])
+        return out.T
 
+    # G and D separately: building both when one is asked for costs ~20 % more time and memory.
     @cached_property
-    def gradient_weights(self) -> NDArray[np.float64]:
-        """V_J g~_IJ, (P, d): <grad p>_I = sum_J V_J (p_J - p_I) g~_IJ."""
-        return self.vj[:, None] * self.corrected_gradient
-
-    @cached_property
-    def _grad_div(self) -> tuple[sp.csr_matrix, sp.csr_matrix]:
-        return vector_difference_matrices(self.pattern, self.pairs, self.gradient_weights)
-
-    @property
     def gradient_matrix(self) -> sp.csr_matrix:
-        """Corrected gradient G, CSR (N d, N), rows I d + a: exact for linear p."""
-        return self._grad_div[0]
+        """Gradient G, CSR (N d, N), rows I d + a: exact for linear p (quadratic p with gradient="quadratic")."""
+        return gradient_difference_matrix(self.pattern, self.pairs, self.gradient_weights)
 
-    @property
+    @cached_property
     def divergence_matrix(self) -> sp.csr_matrix:
-        """Corrected divergence D, CSR (N, N d), columns J d + a: exact for linear vector fields."""
-        return self._grad_div[1]
+        """Divergence D, CSR (N, N d), columns J d + a: exact for linear (or, "quadratic", quadratic) vector fields."""
+        return divergence_difference_matrix(self.pattern, self.pairs, self.gradient_weights)
 
     def gradient(self, values: ArrayLike) -> NDArray[np.float64]:
-        """<grad p>_I = sum_J V_J (p_J - p_I) g~_IJ for p (N,), or for each column of p (N, k) -> (N, k, d)."""
+        """<grad p>_I = sum_J w_IJ (p_J - p_I) (the geometry's gradient) for p (N,), or each column of p (N, k) -> (N, k, d)."""
         p = self._per_particle(values, "values")
         dp = p[self.pairs.j] - p[self.pairs.i]
         wts = self.gradient_weights
@@ -223,7 +306,7 @@ class Geometry:
         return row_sums(self.pairs, dp[:, :, None] * wts[:, None, :])
 
     def divergence(self, values: ArrayLike) -> NDArray[np.float64]:
-        """<div q>_I = sum_J V_J (q_J - q_I) . g~_IJ for q (N, d)."""
+        """<div q>_I = sum_J w_IJ . (q_J - q_I) for q (N, d), w the geometry's gradient weights."""
         q = self._per_particle(values, "values")
         if q.shape[1:] != (self.dim,):
             raise ValueError(f"values must have shape ({self.n}, {self.dim}), got {q.shape}")

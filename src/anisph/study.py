@@ -32,7 +32,7 @@ from .cloud import DEFAULT_ETA, ParticleCloud, jitter, lattice, smooth_map
 from .kernels import Kernel, get_kernel
 from .operators import DEFAULT_SCHEME, scheme_module
 from .solution import errors as solution_errors
-from .solve import solve
+from .solve import DEFAULT_GRADIENT, solve
 from .sph import Geometry
 
 DISTRIBUTIONS: dict[str, tuple[str, float] | None] = {
@@ -192,6 +192,7 @@ def convergence_studies(
     solver: str = "auto",
     *,
     flux: str = "quadratic",
+    gradient: str = DEFAULT_GRADIENT,
     tol: float = 1e-10,
     progress: Progress | None = None,
     **scheme_options: Any,
@@ -220,7 +221,7 @@ def convergence_studies(
     for n in lv:
         t0 = time.perf_counter()
         cloud = level_cloud(first, n, distribution, seed, eta, kernel)
-        geometry = Geometry(cloud, eta, kernel)
+        geometry = Geometry(cloud, eta, kernel, gradient)
         t_cloud = time.perf_counter() - t0
         k = 0
         for case in objs:
@@ -303,6 +304,7 @@ def convergence_study(
     solver: str = "auto",
     *,
     flux: str = "quadratic",
+    gradient: str = DEFAULT_GRADIENT,
     tol: float = 1e-10,
     progress: Progress | None = None,
     **scheme_options: Any,
@@ -318,12 +320,12 @@ def convergence_study(
     eta : h / dx of the scheme and of the Shepard volumes (support radius 2 eta dx)
     kernel : "cubic", "wendland" or a Kernel
     seed : jitter seed, the same at every level (bit-for-bit reproducible)
-    solver, flux, tol, scheme_options : passed to :func:`anisph.solve`
+    solver, flux, gradient, tol, scheme_options : passed to :func:`anisph.solve` (gradient through the level's Geometry)
     progress : callable receiving one line per level
     """
     return convergence_studies(
         [case], [scheme], distribution, levels, eta, kernel, seed, solver,
-        flux=flux, tol=tol, progress=progress, **scheme_options,
+        flux=flux, gradient=gradient, tol=tol, progress=progress, **scheme_options,
     )[0]
 
 
@@ -349,6 +351,7 @@ def talk_table(
     solver: str = "auto",
     *,
     flux: str = "quadratic",
+    gradient: str = DEFAULT_GRADIENT,
     tol: float = 1e-10,
     solution: str = "p1",
     progress: Progress | None = None,
@@ -364,7 +367,8 @@ def talk_table(
     by_key: dict[tuple[str, str], ConvergenceResult] = {}
     for dist in TABLE_DISTRIBUTIONS:
         results = convergence_studies(
-            cases, [scheme], dist, levels, eta, kernel, seed, solver, flux=flux, tol=tol, progress=progress
+            cases, [scheme], dist, levels, eta, kernel, seed, solver, flux=flux, gradient=gradient, tol=tol,
+            progress=progress,
         )
         for res in results:
             by_key[(res.tensor, dist)] = res
@@ -398,6 +402,7 @@ def talk_table(
         "kernel": get_kernel(kernel, 2).name,
         "seed": int(seed),
         "solver": solver,
+        "gradient": gradient,
         "flux": flux,
         "tol": float(tol),
         "distributions": {d: DISTRIBUTIONS[d] for d in TABLE_DISTRIBUTIONS},

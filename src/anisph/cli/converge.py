@@ -46,6 +46,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="jitter seed, the same at every level (default 0)")
     p.add_argument("--solver", default="auto", help="linear solver: auto, direct or amg (default auto)")
     p.add_argument("--flux", default="quadratic", help="flux gradient: quadratic or sph (default quadratic)")
+    p.add_argument("--gradient", default="quadratic", choices=("sph", "quadratic"),
+                   help="<grad p> in the scheme's correction terms: quadratic (least squares, default) or sph (the talk's corrected SPH gradient)")
     p.add_argument("--tol", type=float, default=1e-10, help="relative residual every solve must reach (default 1e-10)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout (progress still on stderr)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
@@ -112,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         solver=args.solver,
         flux=args.flux,
+        gradient=args.gradient,
         tol=args.tol,
         progress=progress_printer(args.quiet),
     )

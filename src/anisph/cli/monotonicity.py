@@ -22,7 +22,7 @@ from ..cloud import lattice
 from ..operators import DEFAULT_SCHEME, SCHEMES
 from ..plotting import plot_violations, sweep_heatmap
 from ..solution import Solution
-from ..solve import solve
+from ..solve import DEFAULT_GRADIENT, solve
 from ..sph import Geometry
 from . import UsageError
 from ._common import progress_printer, to_json
@@ -168,7 +168,7 @@ def analyse_case(case: str, scheme: str, n: int, eta: float, kernel: str, solver
     if dense_check and cloud.n > mono.DENSE_CHECK_MAX:
         raise UsageError(f"--dense-check needs at most {mono.DENSE_CHECK_MAX} particles, --n {n} gives {cloud.n}")
     say(f"{case}: {cloud.n} particles (n = {n}), scheme {scheme}, eta {eta:g}")
-    geometry = Geometry(cloud, eta, kernel)
+    geometry = Geometry(cloud, eta, kernel, DEFAULT_GRADIENT)
     options = _scheme_options(scheme, max_radius)
     solution = solve(problem, scheme, solver=solver, geometry=geometry, progress=say, **options)
 

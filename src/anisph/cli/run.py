@@ -46,6 +46,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--kernel", default="cubic", help="kernel: cubic or wendland (default cubic)")
     p.add_argument("--seed", type=int, default=0, help="jitter seed (default 0)")
     p.add_argument("--flux", default="quadratic", help="flux gradient: quadratic or sph (default quadratic)")
+    p.add_argument("--gradient", default="quadratic", choices=("sph", "quadratic"),
+                   help="<grad p> in the scheme's correction terms: quadratic (least squares, default) or sph (the talk's corrected SPH gradient)")
     p.add_argument("--tol", type=float, default=1e-10, help="relative residual every solve must reach (default 1e-10)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(handler=run)
@@ -120,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     say = progress_printer(args.quiet)
     start = time.perf_counter()
     table = talk_table(levels=levels, scheme=args.scheme, eta=args.eta, kernel=args.kernel, seed=args.seed,
-                       flux=args.flux, tol=args.tol, progress=say)
+                       flux=args.flux, gradient=args.gradient, tol=args.tol, progress=say)
     wall = time.perf_counter() - start
     out.mkdir(parents=True, exist_ok=True)
     data = table.to_dict()

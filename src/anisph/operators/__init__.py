@@ -48,14 +48,16 @@ def assemble(
     eta: float = DEFAULT_ETA,
     kernel: str | Kernel = "cubic",
     info: dict[str, Any] | None = None,
+    gradient: str = "sph",
     **options: Any,
 ) -> sp.csr_matrix:
     """Assemble scheme ``name``: (L p)_I ~ div(M grad p)(r_I) on interior rows, CSR (N, N).
 
-    ``cloud`` may be a ready :class:`Geometry` (then ``eta`` and ``kernel`` are taken from it), which
-    lets several schemes share one pair search and gradient.
+    ``cloud`` may be a ready :class:`Geometry` (then ``eta``, ``kernel`` and ``gradient`` are taken from
+    it), which lets several schemes share one pair search and gradient. ``gradient`` ("sph" or
+    "quadratic") is the <grad p> of the correction terms, see :class:`Geometry`.
     """
     module = scheme_module(name)
-    geometry = cloud if isinstance(cloud, Geometry) else Geometry(cloud, eta, kernel)
+    geometry = cloud if isinstance(cloud, Geometry) else Geometry(cloud, eta, kernel, gradient)
     field = TensorField.coerce(mobility)
     return module.assemble(geometry, field, info=info, **options)

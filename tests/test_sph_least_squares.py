@@ -1,10 +1,9 @@
-"""Gradient reconstructions for the flux: exactness order on every kind of cloud."""
+"""The two gradient reconstructions of Geometry (SPH, least squares): exactness order on every kind of cloud."""
 
 import numpy as np
 import pytest
 
 import anisph
-from anisph.reconstruction import gradient_weights
 from anisph.assembly import row_sums
 
 
@@ -15,7 +14,7 @@ def clouds(dim):
 
 
 def apply(geometry, method, p):
-    w = gradient_weights(geometry, method)
+    w = geometry.gradient_weights_for(method)
     dp = p[geometry.pairs.j] - p[geometry.pairs.i]
     return row_sums(geometry.pairs, w * dp[:, None])
 
@@ -66,11 +65,13 @@ def test_degenerate_neighbourhood_reported():
     pts = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [0.5, 0.5]])
     cloud = anisph.ParticleCloud(pts, volumes=np.full(5, 0.2), spacing=0.5)
     geo = anisph.Geometry(cloud, eta=0.8)
-    with pytest.raises(ValueError, match="quadratic flux"):
-        gradient_weights(geo, "quadratic")
+    with pytest.raises(ValueError, match="quadratic least-squares gradient"):
+        geo.gradient_weights_for("quadratic")
 
 
 def test_unknown_method():
     geo = anisph.Geometry(anisph.lattice((5, 5)))
-    with pytest.raises(ValueError, match="flux must be one of"):
-        gradient_weights(geo, "linear")
+    with pytest.raises(ValueError, match="gradient must be one of"):
+        geo.gradient_weights_for("linear")
+    with pytest.raises(ValueError, match="gradient must be one of"):
+        anisph.Geometry(anisph.lattice((5, 5)), gradient="linear")
