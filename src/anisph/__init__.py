@@ -2,7 +2,7 @@
 
 from importlib.metadata import PackageNotFoundError, version
 
-from . import kernels, monotonicity, sph
+from . import cases, kernels, monotonicity, sph, study
 from .cloud import ParticleCloud, jitter, lattice, shepard_volumes, smooth_map
 from .exceptions import AnisphWarning, SolverError
 from .fvca5 import read_fvca5
@@ -30,6 +30,7 @@ __all__ = [
     "TensorField",
     "__version__",
     "assemble",
+    "cases",
     "errors",
     "jitter",
     "kernels",
@@ -41,5 +42,6 @@ __all__ = [
     "smooth_map",
     "solve",
     "sph",
+    "study",
     "write",
 ]

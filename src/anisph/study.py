@@ -98,6 +98,7 @@ class ConvergenceResult:
     kernel: str
     seed: int
     flux: str
+    gradient: str
     levels: list[int]
     errors: list[LevelResult]
     rates: dict[str, float]
@@ -255,13 +256,13 @@ def convergence_studies(
     k = 0
     for case in objs:
         for scheme in schemes:
-            results.append(_summarise(case, scheme, distribution, eta, kernel_name, seed, flux, lv, per_combo[k]))
+            results.append(_summarise(case, scheme, distribution, eta, kernel_name, seed, flux, gradient, lv, per_combo[k]))
             k += 1
     return results
 
 
 def _summarise(
-    case: Case, scheme: str, distribution: str, eta: float, kernel: str, seed: int, flux: str,
+    case: Case, scheme: str, distribution: str, eta: float, kernel: str, seed: int, flux: str, gradient: str,
     levels: list[int], rows: list[LevelResult],
 ) -> ConvergenceResult:
     h = [r.h for r in rows]
@@ -284,6 +285,7 @@ def _summarise(
         kernel=kernel,
         seed=int(seed),
         flux=flux,
+        gradient=gradient,
         levels=levels,
         errors=rows,
         rates=rates,

@@ -81,7 +81,7 @@ def format_study(result: ConvergenceResult) -> str:
     """A plain-text table of a study: per-level errors, successive rates and the fits."""
     lines = [
         f"{result.case} (tensor {result.tensor}), {result.distribution}, {result.scheme}, "
-        f"eta {result.eta:g}, kernel {result.kernel}, seed {result.seed}, flux {result.flux}",
+        f"eta {result.eta:g}, kernel {result.kernel}, seed {result.seed}, gradient {result.gradient}, flux {result.flux}",
         f"{'n':>5} {'N':>8} {'h':>9} {'e_p':>10} {'rate':>6} {'e_u':>10} {'rate':>6} {'time s':>7}",
     ]
     for k, row in enumerate(result.errors):

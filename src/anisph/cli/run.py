@@ -71,7 +71,7 @@ def format_table(table: TalkTable) -> str:
     s = table.settings
     lines.append(
         f"{s['scheme']}, levels {','.join(map(str, s['levels']))}, eta {s['eta']:g}, kernel {s['kernel']}, "
-        f"seed {s['seed']}, flux {s['flux']}; h = dx (C_p(2h): h = support radius 2 eta dx); "
+        f"seed {s['seed']}, gradient {s['gradient']}, flux {s['flux']}; h = dx (C_p(2h): h = support radius 2 eta dx); "
         "last: rates between the two finest levels"
     )
     high = [r for r in table.rows if r["distribution"] == "high"]
