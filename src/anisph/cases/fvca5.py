@@ -21,10 +21,9 @@ K_TEST1 = ((1.5, 0.5), (0.5, 1.5))
 
 
 @dataclass(frozen=True)
-class FVCA5Test11(ConstantTensorCase):
-    """FVCA5 test 1.1: p = 16 x(1-x) y(1-y), K = [[1.5, 0.5], [0.5, 1.5]]."""
+class _FVCA5Test1(ConstantTensorCase):
+    """FVCA5 test 1 on the unit square: K = [[1.5, 0.5], [0.5, 1.5]], Dirichlet data from p."""
 
-    name: ClassVar[str] = "fvca5-1.1"
     dim: ClassVar[int] = 2
 
     @property
@@ -33,24 +32,23 @@ class FVCA5Test11(ConstantTensorCase):
 
     def constant_tensor(self) -> Array:
         return np.array(K_TEST1)
+
+
+@dataclass(frozen=True)
+class FVCA5Test11(_FVCA5Test1):
+    """FVCA5 test 1.1: p = 16 x(1-x) y(1-y), K = [[1.5, 0.5], [0.5, 1.5]]."""
+
+    name: ClassVar[str] = "fvca5-1.1"
 
     def exact(self, points: Array) -> tuple[Array, Array, Array]:
         return bubble(points)
 
 
 @dataclass(frozen=True)
-class FVCA5Test12(ConstantTensorCase):
+class FVCA5Test12(_FVCA5Test1):
     """FVCA5 test 1.2: p = sin((1-x)(1-y)) + (1-x)^3 (1-y)^2, K = [[1.5, 0.5], [0.5, 1.5]]."""
 
     name: ClassVar[str] = "fvca5-1.2"
-    dim: ClassVar[int] = 2
-
-    @property
-    def tensor_label(self) -> str:
-        return "K"
-
-    def constant_tensor(self) -> Array:
-        return np.array(K_TEST1)
 
     def exact(self, points: Array) -> tuple[Array, Array, Array]:
         return fvca_solution(points)
