@@ -78,3 +78,11 @@ def test_bad_arguments(kwargs, message):
 def test_zero_rhs_gives_zero():
     x, info = solve_linear(laplacian_2d(5), np.zeros(25))
     assert not x.any() and info["residual"] == 0.0
+
+
+def test_filtered_matrix_lumps_weak_couplings_and_keeps_row_sums():
+    A = sp.csr_matrix(np.array([[4.0, -1.0, -0.05, 0.0], [-2.0, 5.0, 0.01, -1.0], [0.0, -3.0, 6.0, -0.2], [-1.0, 0.0, 0.0, 2.0]]))
+    F = solvers.filtered_matrix(A, 0.1).toarray()
+    expected = np.array([[3.95, -1.0, 0.0, 0.0], [-2.0, 5.01, 0.0, -1.0], [0.0, -3.0, 5.8, 0.0], [-1.0, 0.0, 0.0, 2.0]])
+    np.testing.assert_allclose(F, expected, atol=1e-15)
+    np.testing.assert_allclose(F.sum(axis=1), A.toarray().sum(axis=1), atol=1e-15)

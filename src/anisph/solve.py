@@ -56,8 +56,9 @@ def system(
     """
     n = problem.cloud.n
     d = problem.cloud.dim
-    unknown = problem.unknown_mask.astype(np.float64)
-    A = sp.diags(unknown) @ (-L)
+    L = sp.csr_matrix(L)
+    # Row scaling of -L in place of a product with diag(unknown): a sparse product costs a SpGEMM pass.
+    A = sp.csr_matrix((-L.data * np.repeat(problem.unknown_mask, np.diff(L.indptr)), L.indices, L.indptr), shape=L.shape)
     A = A + sp.diags(problem.dirichlet_mask.astype(np.float64))
     b = np.where(problem.unknown_mask, problem.source_values, 0.0)
     b[problem.dirichlet_mask] = problem.dirichlet_values

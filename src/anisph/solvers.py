@@ -1,9 +1,9 @@
 """Linear solvers for the assembled systems, each followed by a check of the true residual.
 
 - ``"direct"``: SuperLU (scipy.sparse.linalg.splu, COLAMD ordering).
-- ``"amg"``: pyamg smoothed aggregation (symmetry="nonsymmetric", evolution strength) as the
-  preconditioner of GMRES (default) or BiCGSTAB — the matrices of the corrected schemes are not
-  symmetric.
+- ``"amg"``: pyamg smoothed aggregation (symmetry="nonsymmetric"), built on A less its weak
+  off-diagonals (:func:`filtered_matrix`), as the preconditioner of GMRES (default) or BiCGSTAB on A
+  itself — the matrices of the corrected schemes are not symmetric.
 - ``"auto"``: direct while nnz(A) <= :data:`DIRECT_MAX_NNZ`, AMG-Krylov above.
 
 Every solve computes ||b - A x|| / ||b|| afterwards; above ``tol`` it raises
@@ -26,6 +26,20 @@ DIRECT_MAX_NNZ = 600_000
 """``solver="auto"`` uses SuperLU up to this many nonzeros: about 4000 particles of a 2D lukyanov-vuik
 system at eta = 2, where SuperLU and AMG-GMRES cost the same (measured: 81^2 particles, 1.0e6 nonzeros:
 SuperLU 2.3 s, AMG-GMRES 1.4 s; 161^2, 4.3e6 nonzeros: SuperLU 31 s, AMG-GMRES 4.5 s)."""
+
+FILTER_THETA = 0.1
+"""The AMG hierarchy is built on A less its off-diagonals weaker than FILTER_THETA times the row's
+largest (lumped into the diagonal); the Krylov method iterates on A itself. The corrected schemes'
+two-step part fills 4h stencils (167 nonzeros per row in 2D at eta = 2) with many small entries:
+measured on the seed problem (tensor N, 2D lattice, 1e5 particles, eta 2, tol 1e-8), smoothed
+aggregation on A took 20-38 s of setup and 8-12 s of GMRES; on the filtered matrix (21-30 nonzeros
+per row, theta 0.05-0.2) 0.2-0.3 s and 1.2-1.5 s, with 12-23 iterations instead of 15-35."""
+
+FILTER_BLOCK = 1 << 20
+"""Matrix entries per block of :func:`filtered_matrix`."""
+
+AMG_STRENGTH = ("symmetric", {"theta": 0.0})
+"""Strength of connection on the filtered matrix (the filter already removed the weak couplings)."""
 
 SOLVERS = ("auto", "direct", "amg")
 KRYLOV = ("gmres", "bicgstab")
@@ -76,6 +90,39 @@ def solve_linear(
     return x, info
 
 
+def filtered_matrix(A: sp.csr_matrix, theta: float) -> sp.csr_matrix:
+    """A without its weak off-diagonals |a_IJ| < theta max_K |a_IK| (K != I), each added to the diagonal (row sums kept)."""
+    A = sp.csr_matrix(A)
+    n = A.shape[0]
+    indptr = A.indptr.astype(np.int64)
+    keep = np.empty(A.nnz, dtype=bool)
+    lumped = np.zeros(n)
+    # Row blocks of about FILTER_BLOCK entries: block-sized temporaries are recycled, nnz-sized
+    # ones cost fresh pages (more than the arithmetic).
+    start = 0
+    while start < n:
+        stop = int(np.searchsorted(indptr, indptr[start] + FILTER_BLOCK, side="right"))
+        stop = min(max(stop - 1, start + 1), n)
+        a, b = indptr[start], indptr[stop]
+        counts = np.diff(indptr[start : stop + 1])
+        rows = np.repeat(np.arange(start, stop, dtype=A.indices.dtype), counts)
+        magnitude = np.abs(A.data[a:b])
+        magnitude[A.indices[a:b] == rows] = 0.0
+        top = np.zeros(stop - start)
+        nonempty = counts > 0
+        top[nonempty] = np.maximum.reduceat(magnitude, (indptr[start:stop] - a)[nonempty])
+        weak = magnitude < np.repeat(theta * top, counts)
+        weak &= magnitude > 0.0
+        np.logical_not(weak, out=keep[a:b])
+        if nonempty.any():
+            lumped[start:stop][nonempty] = np.add.reduceat(np.where(weak, A.data[a:b], 0.0), (indptr[start:stop] - a)[nonempty])
+        start = stop
+    new_indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.add.reduceat(keep, indptr[:-1], dtype=np.int64) * (np.diff(indptr) > 0), out=new_indptr[1:])
+    strong = sp.csr_matrix((A.data[keep], A.indices[keep], new_indptr), shape=A.shape)
+    return sp.csr_matrix(strong + sp.diags(lumped))
+
+
 def _direct(A: sp.csr_matrix, b: NDArray[np.float64]) -> tuple[NDArray[np.float64], dict[str, Any]]:
     t0 = time.perf_counter()
     try:
@@ -95,10 +142,12 @@ def _amg(
 
     t0 = time.perf_counter()
     ml = pyamg.smoothed_aggregation_solver(
-        A,
+        filtered_matrix(A, FILTER_THETA),
         symmetry="nonsymmetric",
-        strength=("evolution", {"k": 2, "proj_type": "D_A", "epsilon": 4.0}),
-        max_coarse=500,
+        strength=AMG_STRENGTH,
+        smooth=("jacobi", {"weighting": "local"}),
+        improve_candidates=None,
+        max_coarse=1000,
     )
     t1 = time.perf_counter()
     bnorm = float(np.linalg.norm(b))
