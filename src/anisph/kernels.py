@@ -94,9 +94,15 @@ class CubicSpline(Kernel):
         return {1: 2.0 / 3.0, 2: 10.0 / (7.0 * math.pi), 3: 1.0 / math.pi}[dim]
 
     def _shape(self, z: NDArray[np.float64]) -> NDArray[np.float64]:
-        inner = 1.0 - 1.5 * z**2 + 0.75 * z**3
-        outer = 0.25 * np.clip(2.0 - z, 0.0, None) ** 3
-        return np.where(z < 1.0, inner, outer)
+        # f = (2 - z)_+^3 / 4 - (1 - z)_+^3 is the same piecewise polynomial without two full
+        # branches and a select (a third of the time on the pair list).
+        outer = np.maximum(2.0 - z, 0.0)
+        inner = np.maximum(1.0 - z, 0.0)
+        outer *= outer * outer
+        inner *= inner * inner
+        outer *= 0.25
+        outer -= inner
+        return outer
 
     def _shape_dz(self, z: NDArray[np.float64]) -> NDArray[np.float64]:
         inner = -3.0 * z + 2.25 * z**2

@@ -246,12 +246,17 @@ class Geometry:
                 f"with {int(pairs.counts[kk])} neighbours (rcond {rcond[kk]:.2g}). Increase eta or use the 'sph' gradient."
             )
         inv = np.linalg.inv(normal)
-        counts = pairs.counts
-        out = np.zeros((d, len(pairs)))
-        for a in range(d):
-            for m in range(k):
-                out[a] += np.repeat(inv[:, a, m], counts) * phi[m]
-            out[a] *= omega / self.h
+        rows = [[np.ascontiguousarray(inv[:, a, m]) for m in range(k)] for a in range(d)]
+        out = np.empty((d, len(pairs)))
+        # Block by block: block-sized temporaries are recycled, P-sized ones cost fresh pages.
+        for blk in pair_blocks(len(pairs)):
+            ib = pairs.i[blk]
+            scale = omega[blk] / self.h
+            for a in range(d):
+                acc = rows[a][0][ib] * phi[0][blk]
+                for m in range(1, k):
+                    acc += rows[a][m][ib] * phi[m][blk]
+                np.multiply(acc, scale, out=out[a, blk])
         return out.T
 
     def gradient_weights_for(self, method: str) -> NDArray[np.float64]:
