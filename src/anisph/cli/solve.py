@@ -78,7 +78,7 @@ def summary(solution: Solution, case: Any, timings: dict[str, float], files: lis
             "spacing": cloud.spacing,
             "volumes": cloud.volume_method,
         },
-        "scheme": {key: info[key] for key in ("scheme", "eta", "kernel", "h", "flux_method") if key in info},
+        "scheme": {key: info[key] for key in ("scheme", "eta", "kernel", "h", "gradient", "flux_method") if key in info},
         "sizes": {"n": info.get("n"), "pairs": info.get("pairs"), "nnz": info.get("nnz")},
         "solver": {key: info[key] for key in ("solver", "iterations", "residual") if key in info},
         "timings": {**info.get("timings", {}), **timings},
