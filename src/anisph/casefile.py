@@ -37,7 +37,7 @@ A case file (read with :mod:`tomllib`; every key is checked, unknown keys are er
     pressure = "sin(pi*x)*sin(pi*y)"
     flux = ["...", "..."]      # one expression per axis (u = -M grad p)
 
-    [scheme]                   # name, eta, kernel, flux ("quadratic" | "sph"), options = { ... }
+    [scheme]                   # name, eta, kernel, flux and gradient ("quadratic" | "sph"), options = { ... }
     name = "lukyanov-vuik"
 
     [solver]                   # name ("auto" | "direct" | "amg"), tol, maxiter, krylov, neumann_tol
@@ -68,6 +68,7 @@ from .kernels import KERNELS
 from .operators import DEFAULT_SCHEME, scheme_module
 from .problem import Problem
 from .sph import GRADIENTS
+from .solve import DEFAULT_GRADIENT
 from .solvers import KRYLOV, SOLVERS
 from .tensors import TensorField
 
@@ -85,9 +86,9 @@ _LAYER = _TENSOR_KEYS + ("lower", "upper")
 _SOURCE = ("value",)
 _BOUNDARY = ("dirichlet", "neumann", "dirichlet_on", "neumann_on")
 _EXACT = ("pressure", "flux")
-_SCHEME = ("name", "eta", "kernel", "flux", "options")
+_SCHEME = ("name", "eta", "kernel", "flux", "gradient", "options")
 _SOLVER = ("name", "tol", "maxiter", "krylov", "neumann_tol")
-_SOLVE_KEYWORDS = ("scheme", "eta", "kernel", "solver", "tol", "maxiter", "flux", "krylov", "geometry", "neumann_tol", "progress")
+_SOLVE_KEYWORDS = ("scheme", "eta", "kernel", "solver", "tol", "maxiter", "flux", "gradient", "neumann_gradient", "krylov", "geometry", "neumann_tol", "progress")
 
 
 @dataclass(frozen=True)
@@ -311,6 +312,7 @@ def _solve_options(r: _Reader, scheme: Mapping[str, Any], solver: Mapping[str, A
     out["eta"] = DEFAULT_ETA if eta is None else eta
     out["kernel"] = r.string(scheme, "kernel", "[scheme]", tuple(KERNELS)) or "cubic"
     out["flux"] = r.string(scheme, "flux", "[scheme]", GRADIENTS) or "quadratic"
+    out["gradient"] = r.string(scheme, "gradient", "[scheme]", GRADIENTS) or DEFAULT_GRADIENT
     out["solver"] = r.string(solver, "name", "[solver]", SOLVERS) or "auto"
     tol = r.number(solver, "tol", "[solver]")
     if tol is not None and not (0 < tol < 1):
