@@ -77,7 +77,7 @@ def test_expressions_become_problem_data(tmp_path):
     np.testing.assert_allclose(problem.exact_pressure(cloud.points), x * y, rtol=1e-15)
     np.testing.assert_allclose(problem.exact_flux(cloud.points), np.stack([-y, -x], axis=1), rtol=1e-15)
     assert case.solve_options == {
-        "scheme": "full-moment", "eta": 1.5, "kernel": "wendland", "flux": "sph",
+        "scheme": "full-moment", "eta": 1.5, "kernel": "wendland", "flux": "sph", "gradient": "quadratic",
         "solver": "direct", "tol": 1e-9, "maxiter": 50, "krylov": "bicgstab",
     }
     assert "jitter" in case.cloud_source and "amplitude=0.2" in case.cloud_source
