@@ -167,3 +167,16 @@ def test_wide_index_path(monkeypatch) -> None:
     np.testing.assert_array_equal(wide.j, narrow.j)
     np.testing.assert_array_equal(wide.x, narrow.x)
     np.testing.assert_array_equal(wide.indptr, narrow.indptr)
+
+
+def test_grouping_without_scipy_private_kernel_gives_the_same_pairs(monkeypatch):
+    from anisph import neighbours
+
+    pts = np.random.default_rng(5).random((300, 2))
+    fast = neighbours.neighbour_pairs(pts, 0.1)
+    monkeypatch.setattr(neighbours, "_coo_tocsr", None)
+    slow = neighbours.neighbour_pairs(pts, 0.1)
+    np.testing.assert_array_equal(fast.indptr, slow.indptr)
+    for row in range(len(pts)):
+        a, b = fast.indptr[row], fast.indptr[row + 1]
+        assert sorted(fast.j[a:b]) == sorted(slow.j[a:b])

@@ -11,8 +11,12 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.sparse._sparsetools import coo_tocsr
 from scipy.spatial import cKDTree
+
+try:  # scipy's own O(P) COO -> CSR counting sort; private, so guarded
+    from scipy.sparse._sparsetools import coo_tocsr as _coo_tocsr
+except ImportError:  # pragma: no cover - depends on the scipy build
+    _coo_tocsr = None
 
 INDEX_DTYPE = np.int32
 """Pair indices are int32 (half the memory of int64); clouds beyond 2^31 - 1 particles use int64."""
@@ -65,6 +69,18 @@ class Pairs:
         return len(self.i)
 
 
+def _group_by_row(rows: NDArray[np.integer], cols: NDArray[np.integer], n: int) -> tuple[NDArray[np.integer], NDArray[np.integer]]:
+    """CSR row pointers and the columns grouped by row (order within a row: the input order)."""
+    indptr = np.empty(n + 1, dtype=rows.dtype)
+    if _coo_tocsr is not None:
+        j = np.empty(len(rows), dtype=rows.dtype)
+        _coo_tocsr(n, n, len(rows), rows, cols, np.zeros(len(rows), dtype=np.int8), indptr, j, np.empty(len(rows), dtype=np.int8))
+        return indptr, j
+    indptr[0] = 0
+    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    return indptr, cols[np.argsort(rows, kind="stable")]
+
+
 def neighbour_pairs(points: ArrayLike, radius: float) -> Pairs:
     """All ordered pairs (I, J), I != J, with |r_J - r_I| < radius, sorted by I.
 
@@ -98,9 +114,7 @@ def neighbour_pairs(points: ArrayLike, radius: float) -> Pairs:
     rows[: len(half)] = cols[len(half) :] = half[:, 0]
     rows[len(half) :] = cols[: len(half)] = half[:, 1]
     del half
-    indptr = np.empty(n + 1, dtype=work)
-    j = np.empty(npairs, dtype=work)
-    coo_tocsr(n, n, npairs, rows, cols, np.zeros(npairs, dtype=np.int8), indptr, j, np.empty(npairs, dtype=np.int8))
+    indptr, j = _group_by_row(rows, cols, n)
     del rows, cols
     counts = np.diff(indptr)
     i = np.repeat(np.arange(n, dtype=work), counts)
