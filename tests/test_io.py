@@ -313,3 +313,11 @@ def test_field_names_that_clash_with_a_format_are_refused(tmp_path):
         write(cloud.replace(fields={"x": np.zeros(cloud.n)}), tmp_path / "c.csv")
     with pytest.raises(ValueError, match="field name 'points' is reserved in .npz files"):
         write(cloud.replace(fields={"points": np.zeros(cloud.n)}), tmp_path / "c.npz")
+
+
+def test_vtu_round_trip_keeps_the_spacing(tmp_path):
+    cloud = anisph.jitter(anisph.lattice((9, 9)), 0.3, seed=1)
+    path = anisph.write(cloud, tmp_path / "cloud.vtu")
+    back = anisph.read_cloud(path)
+    assert back.spacing == cloud.spacing
+    np.testing.assert_array_equal(back.volumes, cloud.volumes)

@@ -16,7 +16,7 @@ conventions for vectors and tensors; flags as UInt8. CSV: a header row ``x, y[, 
 boundary, ...``, a vector ``u`` as columns ``u_x, u_y[, u_z]``, a tensor ``M`` as ``M_xx, M_xy, ...``
 (d^2 columns, row-major), any other (N, k) array as ``a_0 ... a_(k-1)``; floats with 17 significant
 digits, so float64 values come back bit for bit. NPZ: each array under its name with its own shape
-and dtype, plus ``points`` and ``spacing``.
+and dtype, plus ``points`` and ``spacing`` (VTU: field data ``spacing``).
 
 Reading (:func:`read_cloud`): the dimension of a VTK file's points is the number of coordinate
 columns left after dropping trailing columns that are zero everywhere (a flat cloud is a
@@ -145,6 +145,13 @@ def _write_vtu(path: Path, cloud: ParticleCloud, arrays: Mapping[str, NDArray[An
         data[name] = np.ascontiguousarray(value)
     mesh = meshio.Mesh(points, [("vertex", np.arange(n).reshape(n, 1))], point_data=data)
     meshio.vtu.write(str(path), mesh, binary=True, compression="zlib")
+    # meshio writes no FieldData; the spacing (h = eta dx) goes in as a one-value ascii array.
+    field = (
+        '<UnstructuredGrid><FieldData><DataArray type="Float64" Name="spacing" NumberOfTuples="1" '
+        f'format="ascii">{cloud.spacing!r}</DataArray></FieldData>'
+    ).encode()
+    raw = path.read_bytes()
+    path.write_bytes(raw.replace(b"<UnstructuredGrid>", field, 1))
 
 
 def _csv_columns(name: str, value: NDArray[Any], d: int) -> list[str]:
@@ -183,7 +190,7 @@ def read_cloud(path: str | os.PathLike[str]) -> ParticleCloud:
     Columns / arrays named ``volume``, ``boundary`` (0/1) and ``normal`` become the cloud's volumes,
     boundary mask and normals; every other one becomes an entry of ``cloud.fields`` (CSV: grouped
     into vectors and tensors by the suffixes of the module docstring). Without volumes the cloud
-    gets Shepard volumes; an NPZ ``spacing`` is used as the spacing. Errors name the file (and the
+    gets Shepard volumes; an NPZ ``spacing`` (a VTU field-data ``spacing``) is used as the spacing. Errors name the file (and the
     line, for CSV).
     """
     path = Path(path)
@@ -417,7 +424,13 @@ def _read_vtk(path: Path, suffix: str) -> ParticleCloud:
             inner[:dim, :dim] = True
             value = block[:, :dim, :dim] if not block[:, ~inner].any() else block
         arrays[str(name)] = value
-    return _build(path, points[:, :dim], arrays)
+    spacing = None
+    if "spacing" in mesh.field_data:
+        s = np.asarray(mesh.field_data["spacing"], dtype=np.float64).ravel()
+        if s.shape != (1,):
+            raise ValueError(f"{path}: field data 'spacing' must be a single number, got shape {s.shape}")
+        spacing = float(s[0])
+    return _build(path, points[:, :dim], arrays, spacing=spacing)
 
 
 # meshio's VTU reader needs a Cells section with at least one cell: one vertex cell on point 0.
