@@ -161,8 +161,9 @@ def solve(
         "flux_method": flux,
         "gradient": geometry.gradient_method,
     }
-    if scheme_info:
-        info.update(scheme_info)
+    # The scheme's diagnostics join info without overriding the system's own keys (its nnz is L's).
+    for key, value in scheme_info.items():
+        info.setdefault(key, value)
 
     t0 = time.perf_counter()
     if problem.pure_neumann:
