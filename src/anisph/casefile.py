@@ -88,7 +88,7 @@ _BOUNDARY = ("dirichlet", "neumann", "dirichlet_on", "neumann_on")
 _EXACT = ("pressure", "flux")
 _SCHEME = ("name", "eta", "kernel", "flux", "gradient", "options")
 _SOLVER = ("name", "tol", "maxiter", "krylov", "neumann_tol")
-_SOLVE_KEYWORDS = ("scheme", "eta", "kernel", "solver", "tol", "maxiter", "flux", "gradient", "neumann_gradient", "krylov", "geometry", "neumann_tol", "progress")
+_SOLVE_KEYWORDS = ("scheme", "eta", "kernel", "solver", "tol", "maxiter", "flux", "gradient", "neumann_rows", "krylov", "geometry", "neumann_tol", "progress")
 
 
 @dataclass(frozen=True)

@@ -5,8 +5,9 @@ System rows (METHOD §6):
 - unknown particles: -(L_h p)_I = g_I with the chosen scheme;
 - Dirichlet particles: identity rows p_I = p_D(r_I);
 - Neumann particles: the flux balance u_h . n_I = -(M_I <grad p>_I) . n_I = q_N(r_I) with the scheme's
-  own gradient (``neumann_gradient``, by default the geometry's ``gradient``): "quadratic" imposes the
-  condition to O(h^2), "sph" to O(h). Matching the scheme matters more than the order (seed problem,
+  own gradient (``neumann_rows``, by default the geometry's ``gradient``): "quadratic" imposes the
+  condition to O(h^2), "sph" to O(h); "positive" uses positive stencils (first order, monotone, see
+  :mod:`anisph.neumann`). Matching the scheme matters more than the order (seed problem,
   tensor N, lattice 16-64, alpha_p mixed / pure Neumann: lukyanov-vuik quadratic+quadratic 2.02 / 1.74,
   sph+sph 2.15 / 1.87, mixed pairings 0.9-1.8; mfdm with quadratic rows 1.99 / 1.86, with sph rows
   1.43 / 0.99). Known weakness: these rows have no sign structure, and at anisotropy 1e-3 with
@@ -28,6 +29,8 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from .assembly import vector_difference_matrices
+from .neumann import NEUMANN_ROWS
+from .neumann import neumann_rows as neumann_rows_of
 from .cloud import DEFAULT_ETA
 from .kernels import Kernel
 from .operators import DEFAULT_SCHEME, scheme_module
@@ -48,14 +51,14 @@ def flux_operator(geometry: Geometry, mobility: NDArray[np.float64], method: str
 
 
 def system(
-    problem: Problem, L: sp.csr_matrix, F: sp.csr_matrix
+    problem: Problem, L: sp.csr_matrix, R: sp.csr_matrix | None = None
 ) -> tuple[sp.csr_matrix, NDArray[np.float64]]:
-    """System matrix and right-hand side: -L on unknown rows, identity on Dirichlet rows, n^T F on Neumann rows.
+    """System matrix and right-hand side: -L on unknown rows, identity on Dirichlet rows, -R on Neumann rows.
 
-    ``F`` is the flux operator of the Neumann rows (see :func:`flux_operator`).
+    ``R`` (n_Neumann, N) holds the Neumann flux balances R p = q_N (:func:`anisph.neumann.neumann_rows`);
+    they enter as -R p = -q_N, so a positive stencil gives a Z-matrix row.
     """
     n = problem.cloud.n
-    d = problem.cloud.dim
     L = sp.csr_matrix(L)
     # Row scaling of -L in place of a product with diag(unknown): a sparse product costs a SpGEMM pass.
     A = sp.csr_matrix((-L.data * np.repeat(problem.unknown_mask, np.diff(L.indptr)), L.indices, L.indptr), shape=L.shape)
@@ -63,13 +66,12 @@ def system(
     b = np.where(problem.unknown_mask, problem.source_values, 0.0)
     b[problem.dirichlet_mask] = problem.dirichlet_values
     if problem.neumann_mask.any():
+        if R is None:
+            raise ValueError("the problem has Neumann particles: system() needs their rows R")
         rows = np.flatnonzero(problem.neumann_mask)
-        normals = problem.cloud.normals[rows]
-        cols = rows[:, None] * d + np.arange(d)[None, :]
-        Nsel = sp.csr_matrix((normals.ravel(), cols.ravel(), np.arange(0, d * len(rows) + 1, d)), shape=(len(rows), n * d))
         scatter = sp.csr_matrix((np.ones(len(rows)), rows, np.arange(len(rows) + 1)), shape=(len(rows), n)).T
-        A = A + scatter @ (Nsel @ F)
-        b[rows] = problem.neumann_values
+        A = A - scatter @ sp.csr_matrix(R)
+        b[rows] = -problem.neumann_values
     return sp.csr_matrix(A), b
 
 
@@ -84,7 +86,7 @@ def solve(
     *,
     flux: str = "quadratic",
     gradient: str = DEFAULT_GRADIENT,
-    neumann_gradient: str | None = None,
+    neumann_rows: str | None = None,
     krylov: str = "gmres",
     geometry: Geometry | None = None,
     neumann_tol: float = 0.05,
@@ -110,7 +112,8 @@ def solve(
         eta 2, levels 20-160): alpha_p 1.94-2.04 on every row (jitter 0.3: 2.03, against 1.63 with "sph"),
         alpha_u 1.92-1.98 on lattices and jitter 0.1 (tensor N lattice: 1.98 against 1.63).
         Ignored when ``geometry`` is given.
-    neumann_gradient : the gradient of the Neumann flux rows, "sph" or "quadratic"; None: the geometry's
+    neumann_rows : the Neumann flux rows, "quadratic", "sph" (that gradient) or "positive" (monotone
+        positive stencils, first order; see :mod:`anisph.neumann`); None: the geometry's gradient
     krylov : "gmres" or "bicgstab"
     geometry : a ready Geometry of ``problem.cloud`` to reuse pairs and gradients across solves
     neumann_tol : largest relative imbalance accepted for pure Neumann data
@@ -141,13 +144,19 @@ def solve(
 
     t0 = time.perf_counter()
     F = flux_operator(geometry, problem.mobility_values, flux)
-    neumann_gradient = geometry.gradient_method if neumann_gradient is None else neumann_gradient
-    if problem.neumann_mask.any() and neumann_gradient != flux:
-        F_neumann = flux_operator(geometry, problem.mobility_values, neumann_gradient)
-    else:
-        F_neumann = F
+    rows_method = geometry.gradient_method if neumann_rows is None else neumann_rows
+    if rows_method not in NEUMANN_ROWS:
+        raise ValueError(f"neumann_rows must be one of {', '.join(NEUMANN_ROWS)}, got {rows_method!r}")
+    R = None
+    if problem.neumann_mask.any():
+        if rows_method == "positive":
+            rows_flux = None
+        else:
+            rows_flux = F if rows_method == flux else flux_operator(geometry, problem.mobility_values, rows_method)
+        R, neumann_info = neumann_rows_of(problem, geometry, rows_method, rows_flux)
+        scheme_info.update(neumann_info)
     timings["flux_operator"] = time.perf_counter() - t0
-    A, b = system(problem, L, F_neumann)
+    A, b = system(problem, L, R)
 
     info: dict[str, Any] = {
         "scheme": scheme,

@@ -145,3 +145,12 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys, argv, word):
     assert len(lines) == 1 and lines[0].startswith("anisph monotonicity: error:")
     assert word in lines[0]
     assert captured.out == ""
+
+
+def test_wells_with_positive_neumann_rows_is_monotone(tmp_path, capsys):
+    code = main(["monotonicity", "--case", "wells", "--scheme", "mfdm", "--n", "24", "--neumann-rows", "positive",
+                 "--out", str(tmp_path), "--json", "-q"])
+    assert code == 0
+    data = _strict(capsys.readouterr().out)
+    assert data["is_m_matrix"] is True and data["violations"] == 0
+    assert 0.0 <= data["umin"] and data["umax"] <= 1.0

@@ -22,6 +22,7 @@ from ..cloud import lattice
 from ..operators import DEFAULT_SCHEME, SCHEMES
 from ..plotting import plot_violations, sweep_heatmap
 from ..solution import Solution
+from ..neumann import NEUMANN_ROWS
 from ..solve import DEFAULT_GRADIENT, solve
 from ..sph import Geometry
 from . import UsageError
@@ -84,6 +85,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--solver", default="direct", help="linear solver: direct, amg or auto (default direct)")
     p.add_argument("--max-radius", type=float, default=DEFAULT_MAX_RADIUS,
                    help=f"mfdm: largest stencil radius in units of dx (default {DEFAULT_MAX_RADIUS:g})")
+    p.add_argument("--neumann-rows", default=None, choices=NEUMANN_ROWS,
+                   help="Neumann rows of the wells case: quadratic, sph or positive (monotone); default the scheme's gradient")
     p.add_argument("--dense-check", action="store_true",
                    help=f"also test A^-1 >= 0 from a dense inverse (at most {mono.DENSE_CHECK_MAX} particles)")
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output folder, created if needed (default {DEFAULT_OUT})")
@@ -150,7 +153,8 @@ def _scheme_options(scheme: str, max_radius: float) -> dict[str, Any]:
 
 
 def analyse_case(case: str, scheme: str, n: int, eta: float, kernel: str, solver: str, max_radius: float,
-                 dense_check: bool, progress: Callable[[str], None]) -> tuple[dict[str, Any], Solution, mono.DMPReport]:
+                 dense_check: bool, progress: Callable[[str], None],
+                 neumann_rows: str | None = None) -> tuple[dict[str, Any], Solution, mono.DMPReport]:
     """Solve ``case`` with ``scheme`` and measure it: (report dict, Solution, DMPReport)."""
     say = progress
     timings: dict[str, float] = {}
@@ -170,7 +174,7 @@ def analyse_case(case: str, scheme: str, n: int, eta: float, kernel: str, solver
     say(f"{case}: {cloud.n} particles (n = {n}), scheme {scheme}, eta {eta:g}")
     geometry = Geometry(cloud, eta, kernel, DEFAULT_GRADIENT)
     options = _scheme_options(scheme, max_radius)
-    solution = solve(problem, scheme, solver=solver, geometry=geometry, progress=say, **options)
+    solution = solve(problem, scheme, solver=solver, geometry=geometry, progress=say, neumann_rows=neumann_rows, **options)
 
     t0 = time.perf_counter()
     cert = mono.certificate(solution.matrix, dense_check=dense_check)
@@ -340,7 +344,7 @@ def run(args: argparse.Namespace) -> int:
     n = _check_n(args.n if args.n is not None else DEFAULT_N)
 
     report, solution, check = analyse_case(case, scheme, n, args.eta, args.kernel, args.solver, args.max_radius,
-                                           args.dense_check, say)
+                                           args.dense_check, say, args.neumann_rows)
     out.mkdir(parents=True, exist_ok=True)
     png = out / f"monotonicity_{case}_{scheme}.png"
     t0 = time.perf_counter()
