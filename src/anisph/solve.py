@@ -28,7 +28,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from .assembly import vector_difference_matrices
+from .assembly import gradient_difference_matrix
 from .neumann import NEUMANN_ROWS
 from .neumann import neumann_rows as neumann_rows_of
 from .cloud import DEFAULT_ETA
@@ -47,7 +47,7 @@ def flux_operator(geometry: Geometry, mobility: NDArray[np.float64], method: str
     """Flux matrix F (N d, N): (F p)_(I d + a) = -(M_I <grad p>_I)_a with the gradient ``method``."""
     w = geometry.gradient_weights_for(method)
     mw = -np.einsum("pab,pb->pa", mobility[geometry.pairs.i], w)
-    return vector_difference_matrices(geometry.pattern, geometry.pairs, mw)[0]
+    return gradient_difference_matrix(geometry.pattern, geometry.pairs, mw)
 
 
 def system(

@@ -18,7 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from ..assembly import vector_difference_matrices
+from ..assembly import gradient_difference_matrix
 from ..sph import Geometry
 from ..tensors import TensorField
 
@@ -42,7 +42,7 @@ def two_step_matrix(geometry: Geometry, tensors: NDArray[np.float64]) -> sp.csr_
     for a in range(d):
         for b in range(d):
             pre[:, a] += (t[a, b] if t.ndim == 2 else np.repeat(t[:, a, b], pairs.counts)) * weights[:, b]
-    h_matrix, _ = vector_difference_matrices(geometry.pattern, pairs, pre)
+    h_matrix = gradient_difference_matrix(geometry.pattern, pairs, pre)
     return geometry.divergence_matrix @ h_matrix
 
 
