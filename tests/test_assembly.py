@@ -155,3 +155,19 @@ def test_geometry_matrices_shapes_and_zero_row_sums(dim: int, kernel: str) -> No
     coeff = np.arange(1.0, d + 1.0)
     grad = (gmat @ (cloud.points @ coeff)).reshape(n, d)
     np.testing.assert_allclose(grad, np.broadcast_to(coeff, (n, d)), atol=1e-10)
+
+
+def test_with_identity_rows_replaces_and_zeroes_rows():
+    import scipy.sparse as sp
+
+    from anisph.assembly import with_identity_rows
+
+    A = sp.csr_matrix(np.array([[2.0, -1.0, 0.0], [-1.0, 2.0, -1.0], [0.0, -1.0, 2.0]]))
+    rows = np.array([True, False, False])
+    np.testing.assert_array_equal(
+        with_identity_rows(A, rows).toarray(), [[1.0, 0.0, 0.0], [-1.0, 2.0, -1.0], [0.0, -1.0, 2.0]]
+    )
+    keep = np.array([False, True, False])
+    np.testing.assert_array_equal(
+        with_identity_rows(A, rows, keep=keep).toarray(), [[1.0, 0.0, 0.0], [-1.0, 2.0, -1.0], [0.0, 0.0, 0.0]]
+    )

@@ -94,6 +94,21 @@ def row_sums(pairs: Pairs, values: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
+def with_identity_rows(
+    A: sp.spmatrix, rows: NDArray[np.bool_], keep: NDArray[np.bool_] | None = None
+) -> sp.csr_matrix:
+    """A with the rows of the mask ``rows`` replaced by identity rows (Dirichlet rows), CSR.
+
+    Rows outside ``keep`` (default: all rows not in ``rows``) become zero; columns are kept, so
+    the other rows still couple to the Dirichlet unknowns. Row scaling, not a sparse product.
+    """
+    A = sp.csr_matrix(A)
+    keep = ~rows if keep is None else keep
+    scaled = A.data * np.repeat(keep, np.diff(A.indptr))
+    out = sp.csr_matrix((scaled, A.indices, A.indptr), shape=A.shape)
+    return sp.csr_matrix(out + sp.diags(rows.astype(np.float64)))
+
+
 def difference_matrix(pattern: StencilPattern, pairs: Pairs, coeff: NDArray[np.float64]) -> sp.csr_matrix:
     """(L p)_I = sum_J a_IJ (p_J - p_I) as an (N, N) CSR matrix: off-diagonals a_IJ, diagonal -sum_J a_IJ."""
     return pattern.matrix(pattern.fill(coeff, -row_sums(pairs, coeff)))

@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.sparse.csgraph import breadth_first_order, connected_components, shortest_path
 
 from . import operators
+from .assembly import with_identity_rows
 from .cloud import DEFAULT_ETA, ParticleCloud, lattice
 from .exceptions import AnisphWarning
 from .kernels import Kernel
@@ -426,7 +427,7 @@ def identity_rows(A: Any, rows: ArrayLike) -> sp.csr_matrix:
     mask = np.asarray(rows)
     if mask.shape != (a.shape[0],) or mask.dtype != bool:
         raise ValueError(f"rows must be a bool mask of shape ({a.shape[0]},), got {mask.dtype} {mask.shape}")
-    out = sp.csr_matrix(sp.diags((~mask).astype(np.float64)) @ a + sp.diags(mask.astype(np.float64)))
+    out = with_identity_rows(a, mask)
     out.eliminate_zeros()
     return out
 

@@ -28,7 +28,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from .assembly import gradient_difference_matrix
+from .assembly import gradient_difference_matrix, with_identity_rows
 from .neumann import NEUMANN_ROWS
 from .neumann import neumann_rows as neumann_rows_of
 from .cloud import DEFAULT_ETA
@@ -59,10 +59,7 @@ def system(
     they enter as -R p = -q_N, so a positive stencil gives a Z-matrix row.
     """
     n = problem.cloud.n
-    L = sp.csr_matrix(L)
-    # Row scaling of -L in place of a product with diag(unknown): a sparse product costs a SpGEMM pass.
-    A = sp.csr_matrix((-L.data * np.repeat(problem.unknown_mask, np.diff(L.indptr)), L.indices, L.indptr), shape=L.shape)
-    A = A + sp.diags(problem.dirichlet_mask.astype(np.float64))
+    A = with_identity_rows(-sp.csr_matrix(L), problem.dirichlet_mask, keep=problem.unknown_mask)
     b = np.where(problem.unknown_mask, problem.source_values, 0.0)
     b[problem.dirichlet_mask] = problem.dirichlet_values
     if problem.neumann_mask.any():
