@@ -103,7 +103,11 @@ def test_non_symmetric_tensor_names_the_particle():
 def test_symmetry_tolerance_is_relative():
     t = 1e8 * random_spd(2, 2)
     t[1, 0, 1] *= 1.0 + 1e-14
-    TensorField.per_particle(t)
+    field = TensorField.per_particle(t)
+    np.testing.assert_array_equal(field.evaluate(np.zeros((2, 2))), t)
+    t[1, 0, 1] *= 1.0 + 1e-10
+    with pytest.raises(ValueError, match="particle 1 .*not symmetric"):
+        TensorField.per_particle(t)
 
 
 def test_indefinite_tensor_names_the_particle():
