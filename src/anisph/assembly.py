@@ -95,18 +95,39 @@ def row_sums(pairs: Pairs, values: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def with_identity_rows(
-    A: sp.spmatrix, rows: NDArray[np.bool_], keep: NDArray[np.bool_] | None = None
+    A: sp.spmatrix,
+    rows: NDArray[np.bool_],
+    keep: NDArray[np.bool_] | None = None,
+    scale: float = 1.0,
+    overwrite: bool = False,
 ) -> sp.csr_matrix:
-    """A with the rows of the mask ``rows`` replaced by identity rows (Dirichlet rows), CSR.
+    """scale A with the rows of the mask ``rows`` replaced by identity rows (Dirichlet rows), CSR.
 
     Rows outside ``keep`` (default: all rows not in ``rows``) become zero; columns are kept, so
-    the other rows still couple to the Dirichlet unknowns. Row scaling, not a sparse product.
+    the other rows still couple to the Dirichlet unknowns. Only the entries of the replaced rows
+    are visited. With ``overwrite`` the result reuses A's arrays (A itself is then invalid: pass a
+    CSR matrix nothing else holds); otherwise A is copied.
     """
     A = sp.csr_matrix(A)
+    if not overwrite:
+        A = A.copy()
     keep = ~rows if keep is None else keep
-    scaled = A.data * np.repeat(keep, np.diff(A.indptr))
-    out = sp.csr_matrix((scaled, A.indices, A.indptr), shape=A.shape)
-    return sp.csr_matrix(out + sp.diags(rows.astype(np.float64)))
+    if scale != 1.0:
+        A.data *= scale
+    special = np.flatnonzero(rows | ~keep)
+    starts = A.indptr[special]
+    counts = A.indptr[special + 1] - starts
+    owner = np.repeat(special, counts)
+    # Positions of the replaced rows' entries: run k covers starts[k] .. starts[k] + counts[k] - 1.
+    pos = np.arange(len(owner), dtype=np.int64) + np.repeat(starts - np.cumsum(counts) + counts, counts)
+    A.data[pos] = 0.0
+    diagonal = pos[(A.indices[pos] == owner) & rows[owner]]
+    A.data[diagonal] = 1.0
+    missing = rows.copy()
+    missing[A.indices[diagonal]] = False
+    if missing.any():
+        return sp.csr_matrix(A + sp.diags(missing.astype(np.float64)))
+    return A
 
 
 def difference_matrix(pattern: StencilPattern, pairs: Pairs, coeff: NDArray[np.float64]) -> sp.csr_matrix:

@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from .neighbours import BLOCK, pair_blocks
 
 SUPPORT = 2.0
 """Support radius in units of h, shared by every kernel (W = 0 for r >= 2h)."""
@@ -58,20 +61,28 @@ class Kernel(ABC):
     def value(self, r: ArrayLike, h: float) -> NDArray[np.float64]:
         """Kernel value: W(r, h) = sigma_d / h^d f(r / h), zero for r >= 2h."""
         h = _check_h(h)
-        z = np.asarray(r, dtype=np.float64) / h
-        return self.sigma / h**self.dim * self._shape(z)
+        return _evaluate(self._shape, r, h, self.sigma / h**self.dim)
 
     def dwdr(self, r: ArrayLike, h: float) -> NDArray[np.float64]:
         """Radial derivative: dW/dr = sigma_d / h^(d+1) f'(r / h) (<= 0)."""
         h = _check_h(h)
-        z = np.asarray(r, dtype=np.float64) / h
-        return self.sigma / h ** (self.dim + 1) * self._shape_dz(z)
+        return _evaluate(self._shape_dz, r, h, self.sigma / h ** (self.dim + 1))
 
     def gradient_factor(self, r: ArrayLike, h: float) -> NDArray[np.float64]:
         """Pair factor F(r) = -W'(r) / r >= 0, finite at r -> 0, so that grad_I W_IJ = F x_IJ."""
         h = _check_h(h)
-        z = np.asarray(r, dtype=np.float64) / h
-        return -self.sigma / h ** (self.dim + 2) * self._shape_dz_over_z(z)
+        return _evaluate(self._shape_dz_over_z, r, h, -self.sigma / h ** (self.dim + 2))
+
+
+def _evaluate(shape: Callable[[NDArray[np.float64]], NDArray[np.float64]], r: ArrayLike, h: float, scale: float) -> NDArray[np.float64]:
+    """scale * shape(r / h); a long 1-D r block by block (block temporaries are recycled, pair-list-sized ones cost fresh pages)."""
+    r = np.asarray(r, dtype=np.float64)
+    if r.ndim != 1 or r.size <= BLOCK:
+        return scale * shape(r / h)
+    out = np.empty_like(r)
+    for blk in pair_blocks(r.size):
+        np.multiply(shape(r[blk] / h), scale, out=out[blk])
+    return out
 
 
 def _check_h(h: float) -> float:

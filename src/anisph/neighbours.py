@@ -13,6 +13,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
+from . import compiled
+
 try:  # scipy's own O(P) COO -> CSR counting sort; private, so guarded
     from scipy.sparse._sparsetools import coo_tocsr as _coo_tocsr
 except ImportError:  # pragma: no cover - depends on the scipy build
@@ -81,6 +83,54 @@ def _group_by_row(rows: NDArray[np.integer], cols: NDArray[np.integer], n: int) 
     return indptr, cols[np.argsort(rows, kind="stable")]
 
 
+def _symmetric_pairs(
+    half: NDArray[np.integer], pts: NDArray[np.float64], radius: float, work: type
+) -> tuple[NDArray[np.integer], NDArray[np.integer], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+    """numpy path of :func:`anisph.compiled.symmetric_pairs`: (i, j, indptr, xt (d, P), r), r < radius."""
+    n, dim = pts.shape
+    npairs = 2 * len(half)
+    # Both orientations grouped by row with one O(P) counting sort: scipy's own COO -> CSR kernel
+    # (private module; the public coo -> csr path also sorts every row, 3-5x slower). An argsort
+    # of i plus gathering x in that order costs several times the tree query itself.
+    rows = np.empty(npairs, dtype=work)
+    cols = np.empty(npairs, dtype=work)
+    rows[: len(half)] = cols[len(half) :] = half[:, 0]
+    rows[len(half) :] = cols[: len(half)] = half[:, 1]
+    indptr, j = _group_by_row(rows, cols, n)
+    del rows, cols
+    counts = np.diff(indptr)
+    i = np.repeat(np.arange(n, dtype=work), counts)
+
+    # x column by column (every consumer reads x[:, k]), block by block: block-sized temporaries
+    # are recycled by the allocator, P-sized ones cost fresh pages (more than the arithmetic).
+    xt = np.empty((dim, npairs))
+    r = np.empty(npairs)
+    coords = [np.ascontiguousarray(pts[:, k]) for k in range(dim)]
+    for blk in pair_blocks(npairs):
+        jb, ib = j[blk], i[blk]
+        for k, coord in enumerate(coords):
+            np.subtract(coord[jb], coord[ib], out=xt[k, blk])
+        np.einsum("kp,kp->p", xt[:, blk], xt[:, blk], out=r[blk])
+    np.sqrt(r, out=r)
+    # query_pairs keeps r <= radius; the kernels need the strict r < 2h.
+    keep = r < radius
+    if not keep.all():
+        # Ties are common (lattice and boundary particles sit exactly 2h apart): compact in place,
+        # block by block, instead of copying every array (twice the peak memory).
+        m = 0
+        for blk in pair_blocks(npairs):
+            kb = keep[blk]
+            c = int(np.count_nonzero(kb))
+            for arr in (i, j, r, *xt):
+                arr[m : m + c] = arr[blk][kb]
+            m += c
+        i, j, r, xt = i[:m], j[:m], r[:m], xt[:, :m]
+        counts = np.bincount(i, minlength=n)
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(counts, out=indptr[1:])
+    return i, j, indptr, xt, r
+
+
 def neighbour_pairs(points: ArrayLike, radius: float) -> Pairs:
     """All ordered pairs (I, J), I != J, with |r_J - r_I| < radius, sorted by I.
 
@@ -100,56 +150,18 @@ def neighbour_pairs(points: ArrayLike, radius: float) -> Pairs:
     radius = float(radius)
     if not (radius > 0.0 and np.isfinite(radius)):
         raise ValueError(f"radius must be positive and finite, got {radius}")
-    n, dim = pts.shape
+    n = len(pts)
 
     half = cKDTree(pts).query_pairs(radius, output_type="ndarray")
-    npairs = 2 * len(half)
-    wide = max(n, npairs) >= np.iinfo(INDEX_DTYPE).max
+    wide = max(n, 2 * len(half)) >= np.iinfo(INDEX_DTYPE).max
     work = np.int64 if wide else INDEX_DTYPE
-    # Both orientations grouped by row with one O(P) counting sort: scipy's own COO -> CSR kernel
-    # (private module; the public coo -> csr path also sorts every row, 3-5x slower). An argsort
-    # of i plus gathering x in that order costs several times the tree query itself.
-    rows = np.empty(npairs, dtype=work)
-    cols = np.empty(npairs, dtype=work)
-    rows[: len(half)] = cols[len(half) :] = half[:, 0]
-    rows[len(half) :] = cols[: len(half)] = half[:, 1]
+    symmetrise = compiled.symmetric_pairs if compiled.enabled() else _symmetric_pairs
+    i, j, indptr, xt, r = symmetrise(half, pts, radius, work)
     del half
-    indptr, j = _group_by_row(rows, cols, n)
-    del rows, cols
-    counts = np.diff(indptr)
-    i = np.repeat(np.arange(n, dtype=work), counts)
-
-    # x column by column (every consumer reads x[:, k]), block by block: block-sized temporaries
-    # are recycled by the allocator, P-sized ones cost fresh pages (more than the arithmetic).
-    xt = np.empty((dim, npairs))
-    r = np.empty(npairs)
-    coords = [np.ascontiguousarray(pts[:, k]) for k in range(dim)]
-    for blk in pair_blocks(npairs):
-        jb, ib = j[blk], i[blk]
-        for k, coord in enumerate(coords):
-            np.subtract(coord[jb], coord[ib], out=xt[k, blk])
-        np.einsum("kp,kp->p", xt[:, blk], xt[:, blk], out=r[blk])
-    np.sqrt(r, out=r)
     if r.size and r.min() == 0.0:
         k = int(np.argmin(r))
         a, b = sorted((int(i[k]), int(j[k])))
         raise ValueError(f"points: particles {a} and {b} coincide at {pts[a].tolist()}")
-    # query_pairs keeps r <= radius; the kernels need the strict r < 2h.
-    keep = r < radius
-    if not keep.all():
-        # Ties are common (lattice and boundary particles sit exactly 2h apart): compact in place,
-        # block by block, instead of copying every array (twice the peak memory).
-        m = 0
-        for blk in pair_blocks(npairs):
-            kb = keep[blk]
-            c = int(np.count_nonzero(kb))
-            for arr in (i, j, r, *xt):
-                arr[m : m + c] = arr[blk][kb]
-            m += c
-        i, j, r, xt = i[:m], j[:m], r[:m], xt[:, :m]
-        counts = np.bincount(i, minlength=n)
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(counts, out=indptr[1:])
     index_dtype = np.int64 if n >= np.iinfo(INDEX_DTYPE).max else INDEX_DTYPE
     i = i.astype(index_dtype, copy=False)
     j = j.astype(index_dtype, copy=False)

@@ -38,6 +38,7 @@ from .problem import Problem
 from .solution import Solution
 from .solvers import solve_linear
 from .sph import Geometry
+from .tensors import pair_tensor_products
 
 DEFAULT_GRADIENT = "quadratic"
 """The <grad p> of the correction terms and Neumann rows in :func:`solve` (see its ``gradient``)."""
@@ -46,20 +47,22 @@ DEFAULT_GRADIENT = "quadratic"
 def flux_operator(geometry: Geometry, mobility: NDArray[np.float64], method: str = "quadratic") -> sp.csr_matrix:
     """Flux matrix F (N d, N): (F p)_(I d + a) = -(M_I <grad p>_I)_a with the gradient ``method``."""
     w = geometry.gradient_weights_for(method)
-    mw = -np.einsum("pab,pb->pa", mobility[geometry.pairs.i], w)
+    mw = pair_tensor_products(mobility, geometry.pairs.i, w)
+    np.negative(mw, out=mw)
     return gradient_difference_matrix(geometry.pattern, geometry.pairs, mw)
 
 
 def system(
-    problem: Problem, L: sp.csr_matrix, R: sp.csr_matrix | None = None
+    problem: Problem, L: sp.csr_matrix, R: sp.csr_matrix | None = None, overwrite: bool = False
 ) -> tuple[sp.csr_matrix, NDArray[np.float64]]:
     """System matrix and right-hand side: -L on unknown rows, identity on Dirichlet rows, -R on Neumann rows.
 
     ``R`` (n_Neumann, N) holds the Neumann flux balances R p = q_N (:func:`anisph.neumann.neumann_rows`);
-    they enter as -R p = -q_N, so a positive stencil gives a Z-matrix row.
+    they enter as -R p = -q_N, so a positive stencil gives a Z-matrix row. ``overwrite`` builds A
+    in L's own arrays (no copy of the largest matrix; L is invalid afterwards).
     """
     n = problem.cloud.n
-    A = with_identity_rows(-sp.csr_matrix(L), problem.dirichlet_mask, keep=problem.unknown_mask)
+    A = with_identity_rows(L, problem.dirichlet_mask, keep=problem.unknown_mask, scale=-1.0, overwrite=overwrite)
     b = np.where(problem.unknown_mask, problem.source_values, 0.0)
     b[problem.dirichlet_mask] = problem.dirichlet_values
     if problem.neumann_mask.any():
@@ -153,7 +156,10 @@ def solve(
         R, neumann_info = neumann_rows_of(problem, geometry, rows_method, rows_flux)
         scheme_info.update(neumann_info)
     timings["flux_operator"] = time.perf_counter() - t0
-    A, b = system(problem, L, R)
+    t0 = time.perf_counter()
+    A, b = system(problem, L, R, overwrite=True)
+    del L
+    timings["system"] = time.perf_counter() - t0
 
     info: dict[str, Any] = {
         "scheme": scheme,

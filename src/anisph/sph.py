@@ -16,6 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
+from . import compiled
 from .assembly import StencilPattern, divergence_difference_matrix, gradient_difference_matrix, row_sums
 from .cloud import DEFAULT_ETA, ParticleCloud
 from .kernels import Kernel, get_kernel
@@ -138,33 +139,42 @@ class Geometry:
         """F_IJ = -W'(r_IJ) / r_IJ >= 0 per pair."""
         return self.kernel.gradient_factor(self.pairs.r, self.h)
 
-    @cached_property
+    @property
     def vj(self) -> NDArray[np.float64]:
-        """V_J per pair."""
+        """V_J per pair (not cached: the products below gather it block by block)."""
         return self.cloud.volumes[self.pairs.j]
+
+    def times_vj(self, values: NDArray[np.float64]) -> NDArray[np.float64]:
+        """V_J values_IJ for a (P,) pair array, without a pair-sized V_J array."""
+        out = np.empty(len(values))
+        volumes, j = self.cloud.volumes, self.pairs.j
+        for blk in pair_blocks(len(values)):
+            np.multiply(volumes[j[blk]], values[blk], out=out[blk])
+        return out
 
     @cached_property
     def vf(self) -> NDArray[np.float64]:
         """V_J F_IJ per pair: the weight of every kernel-sum Laplacian."""
-        return self.vj * self.f
+        return self.times_vj(self.f)
 
     def shepard(self) -> NDArray[np.float64]:
         """Shepard sum S_I = sum_J V_J W_IJ, J = I included (1 in the continuum interior)."""
         w0 = float(self.kernel.value(0.0, self.h))
-        return row_sums(self.pairs, self.vj * self.w) + self.cloud.volumes * w0
+        return row_sums(self.pairs, self.times_vj(self.w)) + self.cloud.volumes * w0
 
     def interpolate(self, values: ArrayLike) -> NDArray[np.float64]:
         """SPH interpolation <A>_I = sum_J A_J W_IJ V_J, J = I included (talk eq. 3)."""
         a = self._per_particle(values, "values")
         w0 = float(self.kernel.value(0.0, self.h))
-        pair = (self.vj * self.w).reshape((-1,) + (1,) * (a.ndim - 1)) * a[self.pairs.j]
+        pair = self.times_vj(self.w).reshape((-1,) + (1,) * (a.ndim - 1)) * a[self.pairs.j]
         self_term = (self.cloud.volumes * w0).reshape((-1,) + (1,) * (a.ndim - 1)) * a
         return row_sums(self.pairs, pair) + self_term
 
     @cached_property
     def first_moment(self) -> NDArray[np.float64]:
         """N_I = sum_J V_J F_IJ x_IJ, (N, d); 0 in the continuum interior."""
-        return row_sums(self.pairs, self.vf[:, None] * self.pairs.x)
+        x = self.pairs.x
+        return np.column_stack([row_sums(self.pairs, self.vf * x[:, a]) for a in range(self.dim)])
 
     @cached_property
     def gamma(self) -> NDArray[np.float64]:
@@ -224,16 +234,20 @@ class Geometry:
         """
         pairs = self.pairs
         d = self.dim
-        s = pairs.x / self.h
-        omega = self.vj * self.w
-        phi = [s[:, a] for a in range(d)] + [s[:, a] * s[:, b] for a in range(d) for b in range(a, d)]
-        k = len(phi)
-        normal = np.empty((self.n, k, k))
-        for m in range(k):
-            wphi = omega * phi[m]
-            for q in range(m, k):
-                normal[:, m, q] = row_sums(pairs, wphi * phi[q])
-                normal[:, q, m] = normal[:, m, q]
+        k = d + d * (d + 1) // 2
+        omega = self.times_vj(self.w)
+        fast = compiled.enabled()
+        if fast:
+            normal = compiled.least_squares_normal(pairs.indptr, pairs.x, self.h, omega, k)
+        else:
+            s = pairs.x / self.h
+            phi = [s[:, a] for a in range(d)] + [s[:, a] * s[:, b] for a in range(d) for b in range(a, d)]
+            normal = np.empty((self.n, k, k))
+            for m in range(k):
+                wphi = omega * phi[m]
+                for q in range(m, k):
+                    normal[:, m, q] = row_sums(pairs, wphi * phi[q])
+                    normal[:, q, m] = normal[:, m, q]
         lam = np.linalg.eigvalsh(normal)
         top = np.where(lam[:, -1] > 0, lam[:, -1], 1.0)
         rcond = np.where(lam[:, -1] > 0, lam[:, 0] / top, 0.0)
@@ -246,6 +260,8 @@ class Geometry:
                 f"with {int(pairs.counts[kk])} neighbours (rcond {rcond[kk]:.2g}). Increase eta or use the 'sph' gradient."
             )
         inv = np.linalg.inv(normal)
+        if fast:
+            return compiled.least_squares_weights(pairs.indptr, pairs.x, self.h, omega / self.h, inv)
         rows = [[np.ascontiguousarray(inv[:, a, m]) for m in range(k)] for a in range(d)]
         out = np.empty((d, len(pairs)))
         # Block by block: block-sized temporaries are recycled, P-sized ones cost fresh pages.

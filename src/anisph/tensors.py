@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .neighbours import pair_blocks
+
 SYMMETRY_RTOL = 1e-12
 
 
@@ -216,10 +218,34 @@ def pair_coefficient(m: NDArray[np.float64], i: NDArray[np.integer], j: NDArray[
 
     The factor 2 makes both reduce to 2m for constant m (METHOD §5.1; the talk's M_eff carries it).
     """
-    mi = m[i]
-    mj = m[j]
-    if mean == "harmonic":
-        return 4.0 * mi * mj / (mi + mj)
-    if mean == "arithmetic":
-        return mi + mj
-    raise ValueError(f"mean must be 'harmonic' or 'arithmetic', got {mean!r}")
+    if mean not in ("harmonic", "arithmetic"):
+        raise ValueError(f"mean must be 'harmonic' or 'arithmetic', got {mean!r}")
+    out = np.empty(len(i))
+    # Block by block: block-sized temporaries are recycled, pair-list-sized ones cost fresh pages.
+    for blk in pair_blocks(len(i)):
+        mi = m[i[blk]]
+        mj = m[j[blk]]
+        if mean == "harmonic":
+            np.divide(4.0 * mi * mj, mi + mj, out=out[blk])
+        else:
+            np.add(mi, mj, out=out[blk])
+    return out
+
+
+def pair_tensor_products(tensors: NDArray[np.float64], i: NDArray[np.integer], weights: NDArray[np.float64]) -> NDArray[np.float64]:
+    """T_I w_IJ for each pair: tensors (N, m, d) (or one constant (m, d)), rows i (P,), weights (P, d) -> (P, m)."""
+    t = np.asarray(tensors, dtype=np.float64)
+    d = weights.shape[1]
+    rows = t.shape[-2]
+    out = np.empty((len(weights), rows))
+    # Block by block and column by column: no (P, d, d) gather, and numpy's batched matmul of
+    # small blocks is several times slower than these fused multiply-adds.
+    for blk in pair_blocks(len(weights)):
+        wb = weights[blk]
+        tb = t if t.ndim == 2 else t[i[blk]]
+        for a in range(rows):
+            acc = tb[..., a, 0] * wb[:, 0]
+            for b in range(1, d):
+                acc += tb[..., a, b] * wb[:, b]
+            out[blk, a] = acc
+    return out

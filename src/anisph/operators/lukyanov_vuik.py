@@ -20,7 +20,7 @@ import scipy.sparse as sp
 
 from ..sph import Geometry
 from ..tensors import TensorField
-from .schwaiger import spherical_operator
+from .schwaiger import spherical_coefficients, spherical_operator
 from .two_step import two_step_matrix
 
 
@@ -53,12 +53,12 @@ def assemble(
     """
     points = geometry.cloud.points
     m, deviatoric = mobility.split(points)
-    spherical = spherical_operator(geometry, m, mean=mean, normalised_only=normalised_only)
     has_deviatoric = not mobility.is_isotropic and bool(np.any(deviatoric))
     if has_deviatoric:
-        matrix = spherical + two_step_matrix(geometry, deviatoric[0] if mobility.is_constant else deviatoric)
+        spherical = spherical_coefficients(geometry, m, mean=mean, normalised_only=normalised_only)
+        matrix = two_step_matrix(geometry, deviatoric[0] if mobility.is_constant else deviatoric, plus=spherical)
     else:
-        matrix = spherical
+        matrix = spherical_operator(geometry, m, mean=mean, normalised_only=normalised_only)
     if info is not None:
         info.update(
             scheme="lukyanov-vuik",

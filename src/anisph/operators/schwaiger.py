@@ -20,7 +20,8 @@ from numpy.typing import NDArray
 
 from ..assembly import difference_matrix
 from ..sph import Geometry
-from ..tensors import TensorField, pair_coefficient
+from ..neighbours import pair_blocks
+from ..tensors import TensorField, pair_coefficient, pair_tensor_products
 
 
 def normalisation(geometry: Geometry) -> NDArray[np.float64]:
@@ -54,13 +55,14 @@ def spherical_coefficients(
         k = int(np.argmax(~(np.isfinite(m) & (m > 0))))
         raise ValueError(f"m must be positive and finite; particle {k} has m = {m[k]}")
     pairs = geometry.pairs
-    counts = pairs.counts
-    coeff = geometry.vf * pair_coefficient(m, pairs.i, pairs.j, mean)
-    # Pairs are sorted by I: per-particle values reach their pairs by np.repeat, not a gather.
+    coeff = pair_coefficient(m, pairs.i, pairs.j, mean)
+    coeff *= geometry.vf
     if not normalised_only:
         moment = 2.0 * m[:, None] * geometry.first_moment
-        coeff -= np.einsum("pk,pk->p", np.repeat(moment, counts, axis=0), geometry.gradient_weights)
-    coeff *= np.repeat(normalisation(geometry), counts)
+        coeff -= pair_tensor_products(moment[:, None, :], pairs.i, geometry.gradient_weights)[:, 0]
+    kappa = normalisation(geometry)
+    for blk in pair_blocks(len(pairs)):
+        coeff[blk] *= kappa[pairs.i[blk]]
     return coeff
 
 

@@ -18,33 +18,39 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from ..assembly import gradient_difference_matrix
+from .. import compiled
+from ..assembly import difference_matrix, gradient_difference_matrix
 from ..sph import Geometry
-from ..tensors import TensorField
+from ..tensors import TensorField, pair_tensor_products
 
 
-def two_step_matrix(geometry: Geometry, tensors: NDArray[np.float64]) -> sp.csr_matrix:
-    """L = D . blockdiag(T_1 ... T_N) . G for tensors T, (N, d, d) or one constant (d, d), CSR (N, N).
+def two_step_matrix(
+    geometry: Geometry, tensors: NDArray[np.float64], plus: NDArray[np.float64] | None = None
+) -> sp.csr_matrix:
+    """L = S + D . blockdiag(T_1 ... T_N) . G for tensors T, (N, d, d) or one constant (d, d), CSR (N, N).
 
-    H = blockdiag(T) G has the pattern of G: its weights are T_I V_J g~_IJ, so it is built
-    directly from the pair list; the only sparse product is D @ H. Column indices of the result
-    are not sorted (scipy's product leaves them in accumulation order).
+    H = blockdiag(T) G has the pattern of G: its weights are T_I w_IJ, so it is built directly
+    from the pair list. ``plus`` holds the pair coefficients s_IJ (P,) of a difference stencil
+    (S p)_I = sum_J s_IJ (p_J - p_I) (the spherical part of Lukyanov-Vuik), added in the same
+    pass; None means S = 0. With numba (:mod:`anisph.compiled`) the product runs row by row, in
+    parallel, on the pair list itself; otherwise scipy's D @ H. Column indices of the result are
+    not sorted (either product leaves them in accumulation order).
     """
     t = np.asarray(tensors, dtype=np.float64)
     d = geometry.dim
     if t.shape not in ((geometry.n, d, d), (d, d)):
         raise ValueError(f"tensors must have shape ({geometry.n}, {d}, {d}) or ({d}, {d}), got {t.shape}")
     pairs = geometry.pairs
+    if plus is not None and np.shape(plus) != (len(pairs),):
+        raise ValueError(f"plus must have shape ({len(pairs)},) (one coefficient per pair), got {np.shape(plus)}")
     weights = geometry.gradient_weights
-    # Column by column: numpy's matmul of a (P, d) array by a (d, d) one is ~15x slower, and
-    # repeating T to its pairs (sorted by I) at once would cost d^2 P memory.
-    pre = np.zeros_like(weights)
-    for a in range(d):
-        for b in range(d):
-            pre[:, a] += (t[a, b] if t.ndim == 2 else np.repeat(t[:, a, b], pairs.counts)) * weights[:, b]
-    h_matrix = gradient_difference_matrix(geometry.pattern, pairs, pre)
-    return geometry.divergence_matrix @ h_matrix
-
+    if compiled.enabled():
+        s_pairs = np.zeros(len(pairs)) if plus is None else plus
+        indptr, indices, data = compiled.two_step_product(pairs.indptr, pairs.j, weights, t.reshape(-1, d, d), s_pairs)
+        return sp.csr_matrix((data, indices, indptr), shape=(geometry.n, geometry.n))
+    pattern = geometry.pattern
+    product = geometry.divergence_matrix @ gradient_difference_matrix(pattern, pairs, pair_tensor_products(t, pairs.i, weights))
+    return product if plus is None else sp.csr_matrix(difference_matrix(pattern, pairs, plus) + product)
 
 def assemble(
     geometry: Geometry,

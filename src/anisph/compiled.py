@@ -1,0 +1,278 @@
+"""Optional compiled (numba) kernels of the hot paths; the numpy/scipy path is the reference.
+
+numba is an optional dependency (``pip install "anisph[fast]"``). When it is importable, and the
+environment variable ``ANISPH_NUMBA`` is not ``0``, the two-step product of Lukyanov-Vuik and the
+least-squares gradient weights run here, in parallel over particles; otherwise the numpy/scipy
+code next to each caller runs. Both give the same matrices to rounding (tests compare them). The
+kernels are compiled on first use (a few seconds) and cached on disk (``cache=True``: next to this
+file, or under ``NUMBA_CACHE_DIR`` where that is not writable).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+from numpy.typing import NDArray
+
+try:
+    import numba
+except ImportError:  # the numpy path needs no compiler
+    numba = None
+
+ENV = "ANISPH_NUMBA"
+"""Set to 0 to use the numpy/scipy path even where numba is installed."""
+
+CHUNKS_PER_THREAD = 8
+"""Row chunks per thread of the parallel loops (load balance; each chunk owns an N-sized workspace)."""
+
+
+def enabled() -> bool:
+    """Whether the compiled kernels are used: numba importable and ``ANISPH_NUMBA`` not ``0``."""
+    return numba is not None and os.environ.get(ENV, "1") != "0"
+
+
+def _chunks(n: int) -> NDArray[np.int64]:
+    count = max(1, min(n, CHUNKS_PER_THREAD * numba.get_num_threads()))
+    return np.linspace(0, n, count + 1).astype(np.int64)
+
+
+def two_step_product(
+    indptr: NDArray[np.int64],
+    j: NDArray[np.integer],
+    weights: NDArray[np.float64],
+    tensors: NDArray[np.float64],
+    s_pairs: NDArray[np.float64],
+) -> tuple[NDArray[np.int64], NDArray[np.integer], NDArray[np.float64]]:
+    """CSR arrays of S + D blockdiag(T) G on the pair list, (N, N).
+
+    (G p)_I = sum_J w_IJ (p_J - p_I) and (D q)_I = sum_K w_IK . (q_K - q_I) with the (P, d) pair
+    weights ``weights``; T is ``tensors`` (N, d, d), or (1, d, d) for a constant tensor;
+    (S p)_I = sum_J s_IJ (p_J - p_I) with ``s_pairs`` (P,). The pairs are grouped by row
+    (``indptr``, columns ``j``); the diagonals -sum_J are implicit, so neither G, D nor H is laid
+    out. Gustavson's row-by-row product with a position map per chunk of rows, in parallel;
+    entry (I, J) sums (T_K^T w_IK) . w_KJ over K, with T_K^T w_IK formed once per (I, K). Column
+    indices of a row come in accumulation order (not sorted), as scipy's own product leaves them.
+    """
+    n = len(indptr) - 1
+    w_diag = -_row_sums(indptr, weights)
+    s_diag = -_row_sums(indptr, s_pairs[:, None])[:, 0]
+    bounds = _chunks(n)
+    counts = _two_step_counts(indptr, j, bounds, n)
+    out_indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(counts, out=out_indptr[1:])
+    out_indices = np.empty(out_indptr[-1], dtype=j.dtype)
+    out_data = np.empty(out_indptr[-1])
+    t = np.ascontiguousarray(tensors, dtype=np.float64)
+    _two_step_fill(indptr, j, weights, w_diag, t, s_pairs, s_diag, bounds, out_indptr, out_indices, out_data)
+    return out_indptr, out_indices, out_data
+
+
+def least_squares_normal(
+    indptr: NDArray[np.int64], x: NDArray[np.float64], h: float, omega: NDArray[np.float64], k: int
+) -> NDArray[np.float64]:
+    """A_I = sum_J omega_IJ phi_IJ phi_IJ^T, phi = (s, s_a s_b for a <= b), s = x_IJ / h, (N, k, k); x is (P, d)."""
+    return _normal(indptr, x, float(h), omega, k)
+
+
+def least_squares_weights(
+    indptr: NDArray[np.int64], x: NDArray[np.float64], h: float, scale: NDArray[np.float64], inverse: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """w_IJa = scale_IJ sum_m (A_I^{-1})_am phi_IJm, (P, d), for the inverses A_I^{-1} (N, k, k)."""
+    return _weights(indptr, x, float(h), scale, np.ascontiguousarray(inverse))
+
+
+def symmetric_pairs(
+    half: NDArray[np.integer], points: NDArray[np.float64], radius: float, index_dtype: type
+) -> tuple[NDArray[np.integer], NDArray[np.integer], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+    """Both orientations of the unordered pairs ``half`` with r < radius, grouped by row.
+
+    Returns ``(i, j, indptr, xt, r)`` with xt = (r_J - r_I) as (d, P); within a row, the pairs
+    with I first in ``half`` come first, in their order, then those with I second (the order of
+    the numpy path).
+    """
+    pts = np.ascontiguousarray(points)
+    n = len(pts)
+    keep, counts = _pair_counts(half, pts, float(radius), n)
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(counts, out=indptr[1:])
+    npairs = int(indptr[-1])
+    j = np.empty(npairs, dtype=index_dtype)
+    xt = np.empty((pts.shape[1], npairs))
+    r = np.empty(npairs)
+    _pair_fill(half, keep, pts, indptr, j, xt, r)
+    i = np.repeat(np.arange(n, dtype=index_dtype), counts)
+    return i, j, indptr, xt, r
+
+
+if numba is not None:
+    _jit = numba.njit(parallel=True, cache=True, nogil=True)
+
+    @numba.njit(cache=True, nogil=True)
+    def _pair_counts(half, pts, radius, n):  # pragma: no cover - compiled
+        keep = np.empty(len(half), dtype=np.bool_)
+        counts = np.zeros(n, dtype=np.int64)
+        dim = pts.shape[1]
+        for p in range(len(half)):
+            a = half[p, 0]
+            b = half[p, 1]
+            r2 = 0.0
+            for k in range(dim):
+                dx = pts[b, k] - pts[a, k]
+                r2 += dx * dx
+            # query_pairs keeps r <= radius; the kernels need the strict r < 2h.
+            keep[p] = np.sqrt(r2) < radius
+            if keep[p]:
+                counts[a] += 1
+                counts[b] += 1
+        return keep, counts
+
+    @numba.njit(cache=True, nogil=True)
+    def _pair_fill(half, keep, pts, indptr, j, xt, r):  # pragma: no cover - compiled
+        dim = pts.shape[1]
+        fill = indptr[:-1].copy()
+        for side in range(2):
+            for p in range(len(half)):
+                if not keep[p]:
+                    continue
+                a = half[p, side]
+                b = half[p, 1 - side]
+                e = fill[a]
+                fill[a] += 1
+                j[e] = b
+                r2 = 0.0
+                for k in range(dim):
+                    dx = pts[b, k] - pts[a, k]
+                    xt[k, e] = dx
+                    r2 += dx * dx
+                r[e] = np.sqrt(r2)
+
+    @_jit
+    def _row_sums(indptr, values):  # pragma: no cover - compiled
+        n = len(indptr) - 1
+        out = np.zeros((n, values.shape[1]))
+        for i in numba.prange(n):
+            for p in range(indptr[i], indptr[i + 1]):
+                for a in range(values.shape[1]):
+                    out[i, a] += values[p, a]
+        return out
+
+    @_jit
+    def _two_step_counts(indptr, j, bounds, n):  # pragma: no cover - compiled
+        counts = np.zeros(n, dtype=np.int64)
+        for c in numba.prange(len(bounds) - 1):
+            mark = np.full(n, -1, dtype=np.int64)
+            for i in range(bounds[c], bounds[c + 1]):
+                cnt = 0
+                # Entry q = indptr[i + 1] of a row stands for its diagonal.
+                for q in range(indptr[i], indptr[i + 1] + 1):
+                    k = j[q] if q < indptr[i + 1] else i
+                    for r in range(indptr[k], indptr[k + 1] + 1):
+                        col = j[r] if r < indptr[k + 1] else k
+                        if mark[col] != i:
+                            mark[col] = i
+                            cnt += 1
+                counts[i] = cnt
+        return counts
+
+    @_jit
+    def _two_step_fill(indptr, j, w, w_diag, t, s_pairs, s_diag, bounds, out_indptr, out_indices, out_data):  # pragma: no cover - compiled
+        n = len(indptr) - 1
+        dim = w.shape[1]
+        constant = t.shape[0] == 1
+        for c in numba.prange(len(bounds) - 1):
+            # pos[col]: where column col sits in the output; below the row's start = not in this row yet.
+            pos = np.full(n, -1, dtype=np.int64)
+            dv = np.empty(dim)
+            u = np.empty(dim)
+            for i in range(bounds[c], bounds[c + 1]):
+                start = out_indptr[i]
+                end = start
+                for q in range(indptr[i], indptr[i + 1] + 1):
+                    if q < indptr[i + 1]:
+                        k = j[q]
+                        for a in range(dim):
+                            dv[a] = w[q, a]
+                    else:
+                        k = i
+                        for a in range(dim):
+                            dv[a] = w_diag[i, a]
+                    tk = 0 if constant else k
+                    for b in range(dim):
+                        acc = 0.0
+                        for a in range(dim):
+                            acc += dv[a] * t[tk, a, b]
+                        u[b] = acc
+                    for r in range(indptr[k], indptr[k + 1] + 1):
+                        if r < indptr[k + 1]:
+                            col = j[r]
+                            v = _dot(u, w, r, dim)
+                        else:
+                            col = k
+                            v = _dot(u, w_diag, k, dim)
+                        p = pos[col]
+                        if p < start:
+                            pos[col] = end
+                            out_indices[end] = col
+                            out_data[end] = v
+                            end += 1
+                        else:
+                            out_data[p] += v
+                # Every column of S (the pairs of I and I) is a column of D H: its row holds K = I.
+                for q in range(indptr[i], indptr[i + 1]):
+                    out_data[pos[j[q]]] += s_pairs[q]
+                out_data[pos[i]] += s_diag[i]
+
+    @numba.njit(cache=True, inline="always")
+    def _dot(v, b, r, dim):  # pragma: no cover - compiled
+        if dim == 2:
+            return v[0] * b[r, 0] + v[1] * b[r, 1]
+        if dim == 3:
+            return v[0] * b[r, 0] + v[1] * b[r, 1] + v[2] * b[r, 2]
+        return v[0] * b[r, 0]
+
+    @_jit
+    def _normal(indptr, x, h, omega, k):  # pragma: no cover - compiled
+        n = len(indptr) - 1
+        dim = x.shape[1]
+        out = np.zeros((n, k, k))
+        for i in numba.prange(n):
+            phi = np.empty(k)
+            for p in range(indptr[i], indptr[i + 1]):
+                _monomials(x, p, h, phi, dim)
+                w = omega[p]
+                for m in range(k):
+                    wm = w * phi[m]
+                    for q in range(m, k):
+                        out[i, m, q] += wm * phi[q]
+            for m in range(k):
+                for q in range(m):
+                    out[i, m, q] = out[i, q, m]
+        return out
+
+    @_jit
+    def _weights(indptr, x, h, scale, inverse):  # pragma: no cover - compiled
+        n = len(indptr) - 1
+        dim = x.shape[1]
+        k = inverse.shape[1]
+        out = np.empty((len(x), dim))
+        for i in numba.prange(n):
+            phi = np.empty(k)
+            for p in range(indptr[i], indptr[i + 1]):
+                _monomials(x, p, h, phi, dim)
+                for a in range(dim):
+                    v = 0.0
+                    for m in range(k):
+                        v += inverse[i, a, m] * phi[m]
+                    out[p, a] = scale[p] * v
+        return out
+
+    @numba.njit(cache=True, inline="always")
+    def _monomials(x, p, h, phi, dim):  # pragma: no cover - compiled
+        for a in range(dim):
+            phi[a] = x[p, a] / h
+        m = dim
+        for a in range(dim):
+            for b in range(a, dim):
+                phi[m] = phi[a] * phi[b]
+                m += 1

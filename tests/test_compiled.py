@@ -1,0 +1,148 @@
+"""The compiled (numba) kernels against the numpy/scipy path: same pairs, weights and operators."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+import anisph
+from anisph import compiled
+from anisph.cloud import jitter, lattice
+from anisph.neighbours import neighbour_pairs
+from anisph.sph import Geometry
+from anisph.tensors import TensorField
+
+pytest.importorskip("numba")
+
+
+@pytest.fixture
+def numpy_path(monkeypatch: pytest.MonkeyPatch):
+    """Run a block with ANISPH_NUMBA=0 (the reference path), then restore."""
+
+    class Switch:
+        def __enter__(self) -> None:
+            monkeypatch.setenv(compiled.ENV, "0")
+
+        def __exit__(self, *exc: object) -> None:
+            monkeypatch.delenv(compiled.ENV)
+
+    return Switch()
+
+
+def clouds():
+    yield jitter(lattice((23, 19)), amplitude=0.3, seed=1)
+    yield lattice((17, 15))  # ties at exactly 2h
+    yield jitter(lattice((9, 8, 7)), amplitude=0.25, seed=2)
+    yield jitter(lattice(31), amplitude=0.2, seed=3)
+
+
+CLOUDS = list(clouds())
+IDS = [f"{c.dim}d-{c.n}" for c in CLOUDS]
+
+
+def test_switch(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(compiled.ENV, raising=False)
+    assert compiled.enabled()
+    monkeypatch.setenv(compiled.ENV, "0")
+    assert not compiled.enabled()
+
+
+@pytest.mark.parametrize("cloud", CLOUDS, ids=IDS)
+@pytest.mark.parametrize("eta", [1.3, 2.0])
+def test_pairs_identical(cloud, eta: float, numpy_path) -> None:
+    radius = 2.0 * eta * cloud.spacing
+    fast = neighbour_pairs(cloud.points, radius)
+    with numpy_path:
+        ref = neighbour_pairs(cloud.points, radius)
+    for name in ("i", "j", "indptr", "x", "r"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
+        assert getattr(fast, name).dtype == getattr(ref, name).dtype
+
+
+def test_coinciding_points_still_refused() -> None:
+    points = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    with pytest.raises(ValueError, match="particles 1 and 2 coincide"):
+        neighbour_pairs(points, 2.0)
+
+
+@pytest.mark.parametrize("cloud", CLOUDS, ids=IDS)
+def test_least_squares_weights_match(cloud, numpy_path) -> None:
+    fast = Geometry(cloud, eta=2.0).least_squares_gradient_weights
+    with numpy_path:
+        ref = Geometry(cloud, eta=2.0).least_squares_gradient_weights
+    scale = np.abs(ref).max()
+    np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-12 * scale)
+
+
+def test_least_squares_degenerate_still_refused() -> None:
+    # A single line of particles in 2D: no quadratic fit in the normal direction.
+    cloud = anisph.ParticleCloud(np.column_stack([np.linspace(0, 1, 20), np.zeros(20)]), spacing=1 / 19)
+    with pytest.raises(ValueError, match="too few or degenerate neighbours"):
+        Geometry(cloud, eta=2.0).least_squares_gradient_weights
+
+
+def tensor_fields(dim: int):
+    rng = np.random.default_rng(dim)
+    a = rng.normal(size=(dim, dim))
+    yield TensorField.constant(a @ a.T + dim * np.eye(dim))
+
+    def varying(points):
+        s = 1.0 + 0.5 * np.sin(3.0 * points[:, 0])
+        t = np.zeros((len(points), dim, dim))
+        t[:] = np.eye(dim)
+        t[:, 0, 0] = 1.0 + s
+        if dim > 1:
+            t[:, 0, 1] = t[:, 1, 0] = 0.4 * s
+        return t
+
+    yield TensorField(func=varying)
+
+
+@pytest.mark.parametrize("cloud", CLOUDS, ids=IDS)
+@pytest.mark.parametrize("scheme", ["lukyanov-vuik", "two-step"])
+@pytest.mark.parametrize("gradient", ["sph", "quadratic"])
+def test_two_step_operators_match(cloud, scheme: str, gradient: str, numpy_path) -> None:
+    for field in tensor_fields(cloud.dim):
+        fast = anisph.assemble(scheme, Geometry(cloud, eta=2.0, gradient=gradient), field)
+        with numpy_path:
+            ref = anisph.assemble(scheme, Geometry(cloud, eta=2.0, gradient=gradient), field)
+        assert isinstance(fast, sp.csr_matrix) and fast.shape == ref.shape
+        diff = abs(fast - ref).max()
+        assert diff <= 1e-12 * abs(ref).max()
+        # Same stored pattern, not only the same values (no explicit zeros, no missing entries).
+        assert fast.nnz == ref.nnz
+        np.testing.assert_array_equal(np.diff(fast.indptr), np.diff(ref.indptr))
+
+
+def difference_dense(indptr, j, coeff, n):
+    """Dense (L p)_I = sum_J c_IJ (p_J - p_I) of one component, by a Python loop over pairs."""
+    out = np.zeros((n, n))
+    for i in range(n):
+        for q in range(indptr[i], indptr[i + 1]):
+            out[i, j[q]] += coeff[q]
+            out[i, i] -= coeff[q]
+    return out
+
+
+def test_two_step_product_small_chain() -> None:
+    # A 4-particle chain 0-1-2-3 (pairs grouped by row), 2-vectors per pair, hand-sized.
+    indptr = np.array([0, 1, 3, 5, 6])
+    j = np.array([1, 0, 2, 1, 3, 2], dtype=np.int32)
+    rng = np.random.default_rng(7)
+    w, s_pairs = rng.normal(size=(6, 2)), rng.normal(size=6)
+    t = rng.normal(size=(4, 2, 2))
+    out_ptr, out_idx, out_data = compiled.two_step_product(indptr, j, w, t, s_pairs)
+    got = sp.csr_matrix((out_data, out_idx, out_ptr), shape=(4, 4))
+    comp = [difference_dense(indptr, j, w[:, a], 4) for a in range(2)]
+    # D blockdiag(T) G = sum_ab D_a diag(T_ab) G_b with D_a = G_a (the same weights).
+    want = difference_dense(indptr, j, s_pairs, 4)
+    want += sum(comp[a] @ np.diag(t[:, a, b]) @ comp[b] for a in range(2) for b in range(2))
+    np.testing.assert_allclose(got.toarray(), want, rtol=1e-13, atol=1e-13)
+    constant = compiled.two_step_product(indptr, j, w, t[:1], s_pairs)
+    want_c = difference_dense(indptr, j, s_pairs, 4)
+    want_c += sum(t[0, a, b] * comp[a] @ comp[b] for a in range(2) for b in range(2))
+    np.testing.assert_allclose(sp.csr_matrix(constant[::-1], shape=(4, 4)).toarray(), want_c, rtol=1e-13, atol=1e-13)
+    # Row I reaches its neighbours of neighbours and no further: 0 -> {0, 1, 2}, 1 -> {0..3}.
+    np.testing.assert_array_equal(np.diff(out_ptr), [3, 4, 4, 3])
+    assert len(set(out_idx[: out_ptr[1]].tolist())) == 3
