@@ -11,7 +11,10 @@ are reported with each figure's ratio to the reference and its peak RSS per part
 - ``solve <solver>``: :func:`anisph.solvers.solve_linear` on the seed system (tol 1e-8); ``direct``
   only while nnz <= ``--direct-max-nnz``;
 - ``end-to-end``: ``anisph.solve`` of the seed problem (``get_case("seed", tensor="N")``, in 3D
-  ``"seed-3d"``) on a lattice at the default eta 2.0, gradient and flux, tol 1e-8.
+  ``"seed-3d"``) on a lattice at each ``--etas`` value, default gradient and flux, tol 1e-8.
+
+Whether the numba kernels ran (:mod:`anisph.compiled`) is recorded in the JSON's ``meta``; compare
+with ``ANISPH_NUMBA=0 python -m benchmarks ...`` for the numpy/scipy path.
 
 The fitted cost exponent of every figure is the least-squares slope of log(time) over log(N)
 across the sizes of one dimension. mfdm has its own benchmark (:mod:`benchmarks.bench_mfdm`).
@@ -39,6 +42,7 @@ import numpy as np
 import scipy
 
 import anisph
+from anisph import compiled
 from anisph.cases import get_case
 from anisph.solve import flux_operator, system
 from anisph.solvers import solve_linear
@@ -159,11 +163,12 @@ def run_case(dim: int, n: int, args: argparse.Namespace) -> list[dict]:
             note(row(dim, raw["n"], f"solve {solver}", 2.0, raw["time"], raw["bare"], raw["rss_peak_mb"],
                      iterations=statistics.median(raw["iterations"]), nnz_per_row=raw["nnz"] / raw["n"]))
     if "end-to-end" in args.stages:
-        raw = run_worker({**base, "kind": "end-to-end", "eta": 2.0})
-        stages = {k: statistics.median(t[k] for t in raw["timings"]) for k in raw["timings"][0]}
-        note(row(dim, raw["n"], "end-to-end", 2.0, raw["time"], raw["bare"], raw["rss_peak_mb"],
-                 iterations=statistics.median(raw["iterations"]), solver=raw["solver"], e_p=raw["e_p"],
-                 nnz_per_row=raw["nnz"] / raw["n"], stage_s=stages))
+        for eta in args.etas:
+            raw = run_worker({**base, "kind": "end-to-end", "eta": eta})
+            stages = {k: statistics.median(t[k] for t in raw["timings"]) for k in raw["timings"][0]}
+            note(row(dim, raw["n"], "end-to-end", eta, raw["time"], raw["bare"], raw["rss_peak_mb"],
+                     iterations=statistics.median(raw["iterations"]), solver=raw["solver"], e_p=raw["e_p"],
+                     nnz_per_row=raw["nnz"] / raw["n"], stage_s=stages))
     return rows
 
 
@@ -252,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
     meta = {"kernel": args.kernel, "amplitude": args.amplitude, "seed": args.seed, "repeats": args.repeats,
             "solve_tol": SOLVE_TOL, "anisph": anisph.__version__, "numpy": np.__version__, "scipy": scipy.__version__,
             "python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
-            "date": time.strftime("%Y-%m-%dT%H:%M:%S"),
+            "date": time.strftime("%Y-%m-%dT%H:%M:%S"), "numba_kernels": compiled.enabled(),
             "reference": 'cKDTree(points).query_pairs(2h, output_type="ndarray"), tree build included'}
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps({"meta": meta, "results": rows, "exponents": slopes}, indent=2) + "\n")

@@ -146,3 +146,14 @@ def test_two_step_product_small_chain() -> None:
     # Row I reaches its neighbours of neighbours and no further: 0 -> {0, 1, 2}, 1 -> {0..3}.
     np.testing.assert_array_equal(np.diff(out_ptr), [3, 4, 4, 3])
     assert len(set(out_idx[: out_ptr[1]].tolist())) == 3
+
+
+@pytest.mark.parametrize("cloud", CLOUDS, ids=IDS)
+def test_gradient_matrix_identical(cloud, numpy_path) -> None:
+    fast = Geometry(cloud, eta=1.5).gradient_matrix
+    with numpy_path:
+        ref = Geometry(cloud, eta=1.5).gradient_matrix
+    np.testing.assert_array_equal(fast.indptr, ref.indptr)
+    np.testing.assert_array_equal(fast.indices, ref.indices)
+    # The diagonals -sum_J w_IJ are summed in another order: equal to rounding.
+    np.testing.assert_allclose(fast.data, ref.data, rtol=0, atol=1e-13 * np.abs(ref.data).max())

@@ -1,11 +1,18 @@
 """Optional compiled (numba) kernels of the hot paths; the numpy/scipy path is the reference.
 
 numba is an optional dependency (``pip install "anisph[fast]"``). When it is importable, and the
-environment variable ``ANISPH_NUMBA`` is not ``0``, the two-step product of Lukyanov-Vuik and the
-least-squares gradient weights run here, in parallel over particles; otherwise the numpy/scipy
-code next to each caller runs. Both give the same matrices to rounding (tests compare them). The
-kernels are compiled on first use (a few seconds) and cached on disk (``cache=True``: next to this
-file, or under ``NUMBA_CACHE_DIR`` where that is not writable).
+environment variable ``ANISPH_NUMBA`` is not ``0``, four steps run here: the symmetrisation of the
+tree's pair list (:mod:`anisph.neighbours`), gradient-shaped matrices straight from the pair list
+(:meth:`anisph.sph.Geometry.gradient_shaped`), the least-squares gradient weights, and the
+two-step product D blockdiag(T) G of Lukyanov-Vuik without laying out G, D or H; otherwise the
+numpy/scipy code next to each caller runs. Both give the same pairs and the same matrices to
+rounding (tests/test_compiled.py). Each kernel is written once for every dimension, parallel
+over particles where rows are independent. They compile on first use (about 5 s for all) and are
+cached on disk (``cache=True``: next to this file, or under ``NUMBA_CACHE_DIR``).
+
+The operators' time on these shared 2-core machines is mostly memory: a fresh page costs ~3 ns
+per byte on first touch, so the kernels exist as much to avoid pair- and matrix-sized
+temporaries as for their arithmetic.
 """
 
 from __future__ import annotations
@@ -105,6 +112,25 @@ def symmetric_pairs(
     return i, j, indptr, xt, r
 
 
+def gradient_csr(
+    indptr: NDArray[np.int64], j: NDArray[np.integer], weights: NDArray[np.float64]
+) -> tuple[NDArray[np.int64], NDArray[np.integer], NDArray[np.float64]]:
+    """CSR arrays of (G p)_(I d + a) = sum_J w_IJa (p_J - p_I), (N d, N), straight from the pair list.
+
+    Row I d + a holds the pairs of I in their order, then the diagonal -sum_J w_IJa: the layout
+    of :func:`anisph.assembly.gradient_difference_matrix`.
+    """
+    n, d = len(indptr) - 1, weights.shape[1]
+    counts = np.diff(indptr) + 1
+    out_indptr = np.zeros(n * d + 1, dtype=np.int64)
+    np.cumsum(np.repeat(counts, d), out=out_indptr[1:])
+    wide = max(int(out_indptr[-1]), n) >= np.iinfo(np.int32).max
+    out_indices = np.empty(out_indptr[-1], dtype=np.int64 if wide else np.int32)
+    out_data = np.empty(out_indptr[-1])
+    _gradient_fill(indptr, j, weights, out_indices, out_data)
+    return out_indptr, out_indices, out_data
+
+
 if numba is not None:
     _jit = numba.njit(parallel=True, cache=True, nogil=True)
 
@@ -146,6 +172,23 @@ if numba is not None:
                     xt[k, e] = dx
                     r2 += dx * dx
                 r[e] = np.sqrt(r2)
+
+    @_jit
+    def _gradient_fill(indptr, j, w, out_indices, out_data):  # pragma: no cover - compiled
+        n = len(indptr) - 1
+        d = w.shape[1]
+        for i in numba.prange(n):
+            cnt = indptr[i + 1] - indptr[i] + 1
+            for a in range(d):
+                off = d * (indptr[i] + i) + a * cnt
+                total = 0.0
+                for q in range(indptr[i], indptr[i + 1]):
+                    e = off + q - indptr[i]
+                    out_indices[e] = j[q]
+                    out_data[e] = w[q, a]
+                    total += w[q, a]
+                out_indices[off + cnt - 1] = i
+                out_data[off + cnt - 1] = -total
 
     @_jit
     def _row_sums(indptr, values):  # pragma: no cover - compiled

@@ -28,7 +28,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from .assembly import gradient_difference_matrix, with_identity_rows
+from .assembly import with_identity_rows
 from .neumann import NEUMANN_ROWS
 from .neumann import neumann_rows as neumann_rows_of
 from .cloud import DEFAULT_ETA
@@ -49,7 +49,7 @@ def flux_operator(geometry: Geometry, mobility: NDArray[np.float64], method: str
     w = geometry.gradient_weights_for(method)
     mw = pair_tensor_products(mobility, geometry.pairs.i, w)
     np.negative(mw, out=mw)
-    return gradient_difference_matrix(geometry.pattern, geometry.pairs, mw)
+    return geometry.gradient_shaped(mw)
 
 
 def system(

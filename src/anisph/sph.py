@@ -310,7 +310,18 @@ class Geometry:
     @cached_property
     def gradient_matrix(self) -> sp.csr_matrix:
         """Gradient G, CSR (N d, N), rows I d + a: exact for linear p (quadratic p with gradient="quadratic")."""
-        return gradient_difference_matrix(self.pattern, self.pairs, self.gradient_weights)
+        return self.gradient_shaped(self.gradient_weights)
+
+    def gradient_shaped(self, weights: NDArray[np.float64]) -> sp.csr_matrix:
+        """(G_w p)_(I d + a) = sum_J w_IJa (p_J - p_I) for pair weights w (P, d), CSR (N d, N).
+
+        With numba straight from the pair list (:func:`anisph.compiled.gradient_csr`); otherwise
+        on :attr:`pattern` (:func:`anisph.assembly.gradient_difference_matrix`). Same layout.
+        """
+        if compiled.enabled():
+            indptr, indices, data = compiled.gradient_csr(self.pairs.indptr, self.pairs.j, weights)
+            return sp.csr_matrix((data, indices, indptr), shape=(self.n * weights.shape[1], self.n))
+        return gradient_difference_matrix(self.pattern, self.pairs, weights)
 
     @cached_property
     def divergence_matrix(self) -> sp.csr_matrix:
