@@ -157,3 +157,14 @@ def test_gradient_matrix_identical(cloud, numpy_path) -> None:
     np.testing.assert_array_equal(fast.indices, ref.indices)
     # The diagonals -sum_J w_IJ are summed in another order: equal to rounding.
     np.testing.assert_allclose(fast.data, ref.data, rtol=0, atol=1e-13 * np.abs(ref.data).max())
+
+
+def test_solve_same_answer_on_both_paths(numpy_path) -> None:
+    cloud = jitter(lattice((21, 21)), amplitude=0.3, seed=4)
+    problem = anisph.cases.get_case("seed", tensor="N").problem(cloud)
+    fast = anisph.solve(problem, solver="direct")
+    with numpy_path:
+        ref = anisph.solve(problem, solver="direct")
+    assert fast.info["compiled"] is True and ref.info["compiled"] is False
+    np.testing.assert_allclose(fast.pressure, ref.pressure, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(fast.flux, ref.flux, rtol=0, atol=1e-10)

@@ -100,14 +100,17 @@ def symmetric_pairs(
     """
     pts = np.ascontiguousarray(points)
     n = len(pts)
-    keep, counts = _pair_counts(half, pts, float(radius), n)
+    keep, first = _pair_counts(half, pts, float(radius), n)
+    counts = first[0] + first[1]
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(counts, out=indptr[1:])
     npairs = int(indptr[-1])
     j = np.empty(npairs, dtype=index_dtype)
     xt = np.empty((pts.shape[1], npairs))
     r = np.empty(npairs)
-    _pair_fill(half, keep, pts, indptr, j, xt, r)
+    # Side 0 (I first in the pair) fills the start of each row, side 1 the rest: two threads.
+    starts = np.stack([indptr[:-1], indptr[:-1] + first[0]])
+    _pair_fill(half, keep, pts, starts, j, xt, r)
     i = np.repeat(np.arange(n, dtype=index_dtype), counts)
     return i, j, indptr, xt, r
 
@@ -137,7 +140,7 @@ if numba is not None:
     @numba.njit(cache=True, nogil=True)
     def _pair_counts(half, pts, radius, n):  # pragma: no cover - compiled
         keep = np.empty(len(half), dtype=np.bool_)
-        counts = np.zeros(n, dtype=np.int64)
+        counts = np.zeros((2, n), dtype=np.int64)
         dim = pts.shape[1]
         for p in range(len(half)):
             a = half[p, 0]
@@ -149,15 +152,15 @@ if numba is not None:
             # query_pairs keeps r <= radius; the kernels need the strict r < 2h.
             keep[p] = np.sqrt(r2) < radius
             if keep[p]:
-                counts[a] += 1
-                counts[b] += 1
+                counts[0, a] += 1
+                counts[1, b] += 1
         return keep, counts
 
-    @numba.njit(cache=True, nogil=True)
-    def _pair_fill(half, keep, pts, indptr, j, xt, r):  # pragma: no cover - compiled
+    @_jit
+    def _pair_fill(half, keep, pts, starts, j, xt, r):  # pragma: no cover - compiled
         dim = pts.shape[1]
-        fill = indptr[:-1].copy()
-        for side in range(2):
+        for side in numba.prange(2):
+            fill = starts[side].copy()
             for p in range(len(half)):
                 if not keep[p]:
                     continue

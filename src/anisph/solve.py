@@ -28,6 +28,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from . import compiled
 from .assembly import with_identity_rows
 from .neumann import NEUMANN_ROWS
 from .neumann import neumann_rows as neumann_rows_of
@@ -172,6 +173,7 @@ def solve(
         "nnz": int(A.nnz),
         "flux_method": flux,
         "gradient": geometry.gradient_method,
+        "compiled": compiled.enabled(),
     }
     # The scheme's diagnostics join info without overriding the system's own keys (its nnz is L's).
     for key, value in scheme_info.items():
