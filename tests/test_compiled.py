@@ -168,3 +168,35 @@ def test_solve_same_answer_on_both_paths(numpy_path) -> None:
     assert fast.info["compiled"] is True and ref.info["compiled"] is False
     np.testing.assert_allclose(fast.pressure, ref.pressure, rtol=0, atol=1e-11)
     np.testing.assert_allclose(fast.flux, ref.flux, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("cloud", CLOUDS, ids=IDS)
+def test_flux_operator_matches(cloud, numpy_path) -> None:
+    from anisph.solve import flux_operator
+
+    for field in tensor_fields(cloud.dim):
+        tensors = field.evaluate(cloud.points)
+        fast = flux_operator(Geometry(cloud, eta=2.0), tensors, "quadratic")
+        with numpy_path:
+            ref = flux_operator(Geometry(cloud, eta=2.0), tensors, "quadratic")
+        np.testing.assert_array_equal(fast.indices, ref.indices)
+        np.testing.assert_allclose(fast.data, ref.data, rtol=0, atol=1e-12 * np.abs(ref.data).max())
+
+
+def test_filtered_matrix_matches(numpy_path) -> None:
+    from anisph.solvers import filtered_matrix
+
+    cloud = jitter(lattice((25, 25)), amplitude=0.3, seed=5)
+    A = anisph.assemble("lukyanov-vuik", Geometry(cloud, eta=2.0), TensorField.constant([[1.5, 0.5], [0.5, 1.5]]))
+    # One row without a stored diagonal, with weak entries to lump.
+    A = sp.csr_matrix(A)
+    row = 40
+    A.data[A.indptr[row] : A.indptr[row + 1]][A.indices[A.indptr[row] : A.indptr[row + 1]] == row] = 0.0
+    A.eliminate_zeros()
+    for theta in (0.05, 0.1, 0.3):
+        fast = filtered_matrix(A, theta)
+        with numpy_path:
+            ref = filtered_matrix(A, theta)
+        assert fast.nnz == ref.nnz
+        assert abs(fast - ref).max() <= 1e-14 * abs(A).max()
+        np.testing.assert_allclose(np.asarray(fast.sum(axis=1)).ravel(), np.asarray(A.sum(axis=1)).ravel(), atol=1e-10)

@@ -116,12 +116,13 @@ def symmetric_pairs(
 
 
 def gradient_csr(
-    indptr: NDArray[np.int64], j: NDArray[np.integer], weights: NDArray[np.float64]
+    indptr: NDArray[np.int64], j: NDArray[np.integer], weights: NDArray[np.float64], tensors: NDArray[np.float64]
 ) -> tuple[NDArray[np.int64], NDArray[np.integer], NDArray[np.float64]]:
-    """CSR arrays of (G p)_(I d + a) = sum_J w_IJa (p_J - p_I), (N d, N), straight from the pair list.
+    """CSR arrays of (G p)_(I d + a) = sum_J (T_I w_IJ)_a (p_J - p_I), (N d, N), straight from the pair list.
 
-    Row I d + a holds the pairs of I in their order, then the diagonal -sum_J w_IJa: the layout
-    of :func:`anisph.assembly.gradient_difference_matrix`.
+    ``tensors`` T is (N, d, d), or (1, d, d) for one constant tensor (the identity: G itself).
+    Row I d + a holds the pairs of I in their order, then the diagonal: the layout of
+    :func:`anisph.assembly.gradient_difference_matrix`.
     """
     n, d = len(indptr) - 1, weights.shape[1]
     counts = np.diff(indptr) + 1
@@ -130,7 +131,28 @@ def gradient_csr(
     wide = max(int(out_indptr[-1]), n) >= np.iinfo(np.int32).max
     out_indices = np.empty(out_indptr[-1], dtype=np.int64 if wide else np.int32)
     out_data = np.empty(out_indptr[-1])
-    _gradient_fill(indptr, j, weights, out_indices, out_data)
+    _gradient_fill(indptr, j, weights, np.ascontiguousarray(tensors, dtype=np.float64), out_indices, out_data)
+    return out_indptr, out_indices, out_data
+
+
+def filtered_csr(
+    indptr: NDArray[np.integer], indices: NDArray[np.integer], data: NDArray[np.float64], theta: float
+) -> tuple[NDArray[np.int64], NDArray[np.integer], NDArray[np.float64]]:
+    """CSR arrays of A less its off-diagonals 0 < |a_IJ| < theta max_(K != I) |a_IK|, lumped into the diagonal.
+
+    Rows keep their order of entries; a row without a stored diagonal gets one at its end when
+    it has weak entries to lump (the rule of :func:`anisph.solvers.filtered_matrix`).
+    """
+    n = len(indptr) - 1
+    counts = np.empty(n, dtype=np.int64)
+    lumped = np.zeros(n)
+    has_diag = np.zeros(n, dtype=np.bool_)
+    _filter_count(indptr, indices, data, float(theta), counts, lumped, has_diag)
+    out_indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(counts, out=out_indptr[1:])
+    out_indices = np.empty(out_indptr[-1], dtype=indices.dtype)
+    out_data = np.empty(out_indptr[-1])
+    _filter_fill(indptr, indices, data, float(theta), lumped, has_diag, out_indptr, out_indices, out_data)
     return out_indptr, out_indices, out_data
 
 
@@ -177,21 +199,71 @@ if numba is not None:
                 r[e] = np.sqrt(r2)
 
     @_jit
-    def _gradient_fill(indptr, j, w, out_indices, out_data):  # pragma: no cover - compiled
+    def _gradient_fill(indptr, j, w, t, out_indices, out_data):  # pragma: no cover - compiled
         n = len(indptr) - 1
         d = w.shape[1]
+        constant = t.shape[0] == 1
         for i in numba.prange(n):
+            ti = 0 if constant else np.int64(i)
             cnt = indptr[i + 1] - indptr[i] + 1
             for a in range(d):
                 off = d * (indptr[i] + i) + a * cnt
                 total = 0.0
                 for q in range(indptr[i], indptr[i + 1]):
+                    v = 0.0
+                    for b in range(d):
+                        v += t[ti, a, b] * w[q, b]
                     e = off + q - indptr[i]
                     out_indices[e] = j[q]
-                    out_data[e] = w[q, a]
-                    total += w[q, a]
+                    out_data[e] = v
+                    total += v
                 out_indices[off + cnt - 1] = i
                 out_data[off + cnt - 1] = -total
+
+    @numba.njit(cache=True, inline="always")
+    def _row_threshold(indptr, indices, data, i, theta):  # pragma: no cover - compiled
+        top = 0.0
+        for q in range(indptr[i], indptr[i + 1]):
+            if indices[q] != i and abs(data[q]) > top:
+                top = abs(data[q])
+        return theta * top
+
+    @_jit
+    def _filter_count(indptr, indices, data, theta, counts, lumped, has_diag):  # pragma: no cover - compiled
+        for i in numba.prange(len(indptr) - 1):
+            cut = _row_threshold(indptr, indices, data, i, theta)
+            cnt = 0
+            weak = 0
+            for q in range(indptr[i], indptr[i + 1]):
+                a = abs(data[q])
+                if indices[q] == i:
+                    has_diag[i] = True
+                    cnt += 1
+                elif 0.0 < a < cut:
+                    lumped[i] += data[q]
+                    weak += 1
+                else:
+                    cnt += 1
+            counts[i] = cnt + (1 if weak > 0 and not has_diag[i] else 0)
+
+    @_jit
+    def _filter_fill(indptr, indices, data, theta, lumped, has_diag, out_indptr, out_indices, out_data):  # pragma: no cover - compiled
+        for i in numba.prange(len(indptr) - 1):
+            cut = _row_threshold(indptr, indices, data, i, theta)
+            e = out_indptr[i]
+            for q in range(indptr[i], indptr[i + 1]):
+                a = abs(data[q])
+                if indices[q] == i:
+                    out_indices[e] = i
+                    out_data[e] = data[q] + lumped[i]
+                    e += 1
+                elif not (0.0 < a < cut):
+                    out_indices[e] = indices[q]
+                    out_data[e] = data[q]
+                    e += 1
+            if e < out_indptr[i + 1]:
+                out_indices[e] = i
+                out_data[e] = lumped[i]
 
     @_jit
     def _row_sums(indptr, values):  # pragma: no cover - compiled

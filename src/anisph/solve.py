@@ -39,7 +39,6 @@ from .problem import Problem
 from .solution import Solution
 from .solvers import solve_linear
 from .sph import Geometry
-from .tensors import pair_tensor_products
 
 DEFAULT_GRADIENT = "quadratic"
 """The <grad p> of the correction terms and Neumann rows in :func:`solve` (see its ``gradient``)."""
@@ -48,9 +47,7 @@ DEFAULT_GRADIENT = "quadratic"
 def flux_operator(geometry: Geometry, mobility: NDArray[np.float64], method: str = "quadratic") -> sp.csr_matrix:
     """Flux matrix F (N d, N): (F p)_(I d + a) = -(M_I <grad p>_I)_a with the gradient ``method``."""
     w = geometry.gradient_weights_for(method)
-    mw = pair_tensor_products(mobility, geometry.pairs.i, w)
-    np.negative(mw, out=mw)
-    return geometry.gradient_shaped(mw)
+    return geometry.gradient_shaped(w, -np.asarray(mobility, dtype=np.float64))
 
 
 def system(

@@ -20,6 +20,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
+from . import compiled
 from .exceptions import SolverError
 
 DIRECT_MAX_NNZ = 600_000
@@ -93,6 +94,9 @@ def solve_linear(
 def filtered_matrix(A: sp.csr_matrix, theta: float) -> sp.csr_matrix:
     """A without its weak off-diagonals |a_IJ| < theta max_K |a_IK| (K != I), each added to the diagonal (row sums kept)."""
     A = sp.csr_matrix(A)
+    if compiled.enabled():
+        indptr, indices, data = compiled.filtered_csr(A.indptr, A.indices, A.data, theta)
+        return sp.csr_matrix((data, indices, indptr), shape=A.shape)
     n = A.shape[0]
     indptr = A.indptr.astype(np.int64)
     keep = np.empty(A.nnz, dtype=bool)

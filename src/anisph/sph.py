@@ -21,6 +21,7 @@ from .assembly import StencilPattern, divergence_difference_matrix, gradient_dif
 from .cloud import DEFAULT_ETA, ParticleCloud
 from .kernels import Kernel, get_kernel
 from .neighbours import Pairs, neighbour_pairs, pair_blocks
+from .tensors import pair_tensor_products
 
 RCOND_MIN = 1e-8
 """Smallest accepted reciprocal 1-norm condition number of a correction matrix C_I."""
@@ -312,15 +313,20 @@ class Geometry:
         """Gradient G, CSR (N d, N), rows I d + a: exact for linear p (quadratic p with gradient="quadratic")."""
         return self.gradient_shaped(self.gradient_weights)
 
-    def gradient_shaped(self, weights: NDArray[np.float64]) -> sp.csr_matrix:
-        """(G_w p)_(I d + a) = sum_J w_IJa (p_J - p_I) for pair weights w (P, d), CSR (N d, N).
+    def gradient_shaped(self, weights: NDArray[np.float64], tensors: NDArray[np.float64] | None = None) -> sp.csr_matrix:
+        """(G_w p)_(I d + a) = sum_J (T_I w_IJ)_a (p_J - p_I) for pair weights w (P, d), CSR (N d, N).
 
-        With numba straight from the pair list (:func:`anisph.compiled.gradient_csr`); otherwise
-        on :attr:`pattern` (:func:`anisph.assembly.gradient_difference_matrix`). Same layout.
+        ``tensors`` T: (N, d, d), one (d, d), or None for the identity. With numba straight from
+        the pair list (:func:`anisph.compiled.gradient_csr`); otherwise on :attr:`pattern`
+        (:func:`anisph.assembly.gradient_difference_matrix`). Same layout.
         """
+        d = weights.shape[1]
         if compiled.enabled():
-            indptr, indices, data = compiled.gradient_csr(self.pairs.indptr, self.pairs.j, weights)
-            return sp.csr_matrix((data, indices, indptr), shape=(self.n * weights.shape[1], self.n))
+            t = np.eye(d)[None] if tensors is None else np.asarray(tensors, dtype=np.float64).reshape(-1, d, d)
+            indptr, indices, data = compiled.gradient_csr(self.pairs.indptr, self.pairs.j, weights, t)
+            return sp.csr_matrix((data, indices, indptr), shape=(self.n * d, self.n))
+        if tensors is not None:
+            weights = pair_tensor_products(tensors, self.pairs.i, weights)
         return gradient_difference_matrix(self.pattern, self.pairs, weights)
 
     @cached_property
