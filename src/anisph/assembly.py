@@ -105,7 +105,7 @@ def with_identity_rows(
 
     Rows outside ``keep`` (default: all rows not in ``rows``) become zero; columns are kept, so
     the other rows still couple to the Dirichlet unknowns. Only the entries of the replaced rows
-    are visited. With ``overwrite`` the result reuses A's arrays (A itself is then invalid: pass a
+    are rewritten; entries equal to zero are not stored. With ``overwrite`` the result reuses A's arrays (A itself is then invalid: pass a
     CSR matrix nothing else holds); otherwise A is copied.
     """
     A = sp.csr_matrix(A)
@@ -127,6 +127,8 @@ def with_identity_rows(
     missing[A.indices[diagonal]] = False
     if missing.any():
         return sp.csr_matrix(A + sp.diags(missing.astype(np.float64)))
+    # In place, like scipy's sums, which store no zeros: the replaced rows leave none behind.
+    A.eliminate_zeros()
     return A
 
 

@@ -138,10 +138,11 @@ def gradient_csr(
 def filtered_csr(
     indptr: NDArray[np.integer], indices: NDArray[np.integer], data: NDArray[np.float64], theta: float
 ) -> tuple[NDArray[np.int64], NDArray[np.integer], NDArray[np.float64]]:
-    """CSR arrays of A less its off-diagonals 0 < |a_IJ| < theta max_(K != I) |a_IK|, lumped into the diagonal.
+    """CSR arrays of A less its off-diagonals |a_IJ| < theta max_(K != I) |a_IK|, lumped into the diagonal.
 
-    Rows keep their order of entries; a row without a stored diagonal gets one at its end when
-    it has weak entries to lump (the rule of :func:`anisph.solvers.filtered_matrix`).
+    Rows keep their order of entries; a row without a stored diagonal gets one at its end when it
+    has weak entries to lump; entries that are exactly zero are not stored (the result of
+    :func:`anisph.solvers.filtered_matrix`'s numpy path).
     """
     n = len(indptr) - 1
     counts = np.empty(n, dtype=np.int64)
@@ -232,19 +233,16 @@ if numba is not None:
     def _filter_count(indptr, indices, data, theta, counts, lumped, has_diag):  # pragma: no cover - compiled
         for i in numba.prange(len(indptr) - 1):
             cut = _row_threshold(indptr, indices, data, i, theta)
-            cnt = 0
-            weak = 0
             for q in range(indptr[i], indptr[i + 1]):
-                a = abs(data[q])
                 if indices[q] == i:
                     has_diag[i] = True
-                    cnt += 1
-                elif 0.0 < a < cut:
+                elif 0.0 < abs(data[q]) < cut:
                     lumped[i] += data[q]
-                    weak += 1
-                else:
+            cnt = 0
+            for q in range(indptr[i], indptr[i + 1]):
+                if _kept(indices[q], data[q], i, cut, lumped[i]):
                     cnt += 1
-            counts[i] = cnt + (1 if weak > 0 and not has_diag[i] else 0)
+            counts[i] = cnt + (1 if lumped[i] != 0.0 and not has_diag[i] else 0)
 
     @_jit
     def _filter_fill(indptr, indices, data, theta, lumped, has_diag, out_indptr, out_indices, out_data):  # pragma: no cover - compiled
@@ -252,18 +250,20 @@ if numba is not None:
             cut = _row_threshold(indptr, indices, data, i, theta)
             e = out_indptr[i]
             for q in range(indptr[i], indptr[i + 1]):
-                a = abs(data[q])
-                if indices[q] == i:
-                    out_indices[e] = i
-                    out_data[e] = data[q] + lumped[i]
-                    e += 1
-                elif not (0.0 < a < cut):
+                if _kept(indices[q], data[q], i, cut, lumped[i]):
                     out_indices[e] = indices[q]
-                    out_data[e] = data[q]
+                    out_data[e] = data[q] + lumped[i] if indices[q] == i else data[q]
                     e += 1
             if e < out_indptr[i + 1]:
                 out_indices[e] = i
                 out_data[e] = lumped[i]
+
+    @numba.njit(cache=True, inline="always")
+    def _kept(col, value, i, cut, lumped):  # pragma: no cover - compiled
+        # Entries that end up exactly zero are not stored (as scipy's sum in the numpy path).
+        if col == i:
+            return value + lumped != 0.0
+        return not (abs(value) < cut) and value != 0.0
 
     @_jit
     def _row_sums(indptr, values):  # pragma: no cover - compiled

@@ -96,7 +96,11 @@ def filtered_matrix(A: sp.csr_matrix, theta: float) -> sp.csr_matrix:
     A = sp.csr_matrix(A)
     if compiled.enabled():
         indptr, indices, data = compiled.filtered_csr(A.indptr, A.indices, A.data, theta)
-        return sp.csr_matrix((data, indices, indptr), shape=A.shape)
+        out = sp.csr_matrix((data, indices, indptr), shape=A.shape)
+        # Sorted rows on both paths: pyamg's aggregation follows the column order (measured, 1e5
+        # seed system: 19 GMRES iterations sorted, 21-23 in accumulation orders).
+        out.sort_indices()
+        return out
     n = A.shape[0]
     indptr = A.indptr.astype(np.int64)
     keep = np.empty(A.nnz, dtype=bool)
@@ -124,7 +128,9 @@ def filtered_matrix(A: sp.csr_matrix, theta: float) -> sp.csr_matrix:
     new_indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.add.reduceat(keep, indptr[:-1], dtype=np.int64) * (np.diff(indptr) > 0), out=new_indptr[1:])
     strong = sp.csr_matrix((A.data[keep], A.indices[keep], new_indptr), shape=A.shape)
-    return sp.csr_matrix(strong + sp.diags(lumped))
+    out = sp.csr_matrix(strong + sp.diags(lumped))
+    out.sort_indices()
+    return out
 
 
 def _direct(A: sp.csr_matrix, b: NDArray[np.float64]) -> tuple[NDArray[np.float64], dict[str, Any]]:
