@@ -14,7 +14,10 @@ are reported with each figure's ratio to the reference and its peak RSS per part
   ``"seed-3d"``) on a lattice at each ``--etas`` value, default gradient and flux, tol 1e-8.
 
 Whether the numba kernels ran (:mod:`anisph.compiled`) is recorded in the JSON's ``meta``; compare
-with ``ANISPH_NUMBA=0 python -m benchmarks ...`` for the numpy/scipy path.
+with ``ANISPH_NUMBA=0 python -m benchmarks ...`` for the numpy/scipy path. ``meta["memory"]`` is
+the rate of writing 1 GiB of fresh memory in a new process, and of writing it again: on the
+shared VMs of this project the first is ~0.3 GB/s against ~5 GB/s (memory the host has not
+backed yet), so every byte of peak RSS costs ~3 ns there and large runs are bound by it.
 
 The fitted cost exponent of every figure is the least-squares slope of log(time) over log(N)
 across the sizes of one dimension. mfdm has its own benchmark (:mod:`benchmarks.bench_mfdm`).
@@ -111,8 +114,20 @@ def end_to_end_worker(spec: dict) -> dict:
     return out
 
 
+def first_touch_worker(spec: dict) -> dict:
+    """GB/s of writing ``spec["bytes"]`` of fresh memory in a new process, and of writing it again."""
+    n = spec["bytes"] // 8
+    t0 = time.perf_counter()
+    a = np.empty(n)
+    a[:] = 1.0
+    t1 = time.perf_counter()
+    a[:] = 2.0
+    t2 = time.perf_counter()
+    return {"first_touch_gb_s": n * 8 / 1e9 / (t1 - t0), "rewrite_gb_s": n * 8 / 1e9 / (t2 - t1)}
+
+
 WORKERS = {"core": bench_core.worker, "operator": bench_operators.worker, "solve": solve_worker,
-           "end-to-end": end_to_end_worker}
+           "end-to-end": end_to_end_worker, "first-touch": first_touch_worker}
 
 
 def run_worker(spec: dict) -> dict:
@@ -258,6 +273,7 @@ def main(argv: list[str] | None = None) -> int:
             "solve_tol": SOLVE_TOL, "anisph": anisph.__version__, "numpy": np.__version__, "scipy": scipy.__version__,
             "python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
             "date": time.strftime("%Y-%m-%dT%H:%M:%S"), "numba_kernels": compiled.enabled(),
+            "memory": run_worker({"kind": "first-touch", "bytes": 1 << 30}),
             "reference": 'cKDTree(points).query_pairs(2h, output_type="ndarray"), tree build included'}
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps({"meta": meta, "results": rows, "exponents": slopes}, indent=2) + "\n")
