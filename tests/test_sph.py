@@ -59,7 +59,7 @@ def pair_sum(geo: Geometry, values: np.ndarray) -> np.ndarray:
     return out
 
 
-@pytest.mark.parametrize("dist,dim,kernel", cases())
+@pytest.mark.parametrize("dist,dim,kernel", list(cases()))
 def test_corrected_gradient_exact_for_linear_fields(dist: str, dim: int, kernel: str) -> None:
     geo = make_geometry(dist, dim, kernel)
     grad, const = linear_field(dim, seed=dim)
@@ -75,7 +75,7 @@ def test_corrected_gradient_exact_for_linear_fields(dist: str, dim: int, kernel:
     np.testing.assert_allclose(gmat.reshape(geo.n, dim), out, rtol=0, atol=EXACT)
 
 
-@pytest.mark.parametrize("dist,dim,kernel", cases())
+@pytest.mark.parametrize("dist,dim,kernel", list(cases()))
 def test_moment_identity(dist: str, dim: int, kernel: str) -> None:
     # sum_J V_J x_IJ (x) g~_IJ = I at every particle, to rounding.
     geo = make_geometry(dist, dim, kernel)
@@ -84,7 +84,7 @@ def test_moment_identity(dist: str, dim: int, kernel: str) -> None:
     np.testing.assert_allclose(moment, np.broadcast_to(np.eye(dim), moment.shape), rtol=0, atol=1e-12)
 
 
-@pytest.mark.parametrize("dist,dim,kernel", cases())
+@pytest.mark.parametrize("dist,dim,kernel", list(cases()))
 def test_divergence_exact_for_linear_vector_fields(dist: str, dim: int, kernel: str) -> None:
     geo = make_geometry(dist, dim, kernel)
     rng = np.random.default_rng(10 + dim)
@@ -94,7 +94,7 @@ def test_divergence_exact_for_linear_vector_fields(dist: str, dim: int, kernel: 
     np.testing.assert_allclose(geo.divergence_matrix @ q.ravel(), np.trace(a), rtol=0, atol=EXACT)
 
 
-@pytest.mark.parametrize("dist,dim,kernel", cases())
+@pytest.mark.parametrize("dist,dim,kernel", list(cases()))
 def test_tensor_divergence_exact_for_linear_tensor_fields(dist: str, dim: int, kernel: str) -> None:
     geo = make_geometry(dist, dim, kernel)
     rng = np.random.default_rng(20 + dim)
@@ -131,7 +131,7 @@ def test_module_functions_match_geometry(dim: int) -> None:
     assert (divergence_matrix(cloud, 1.6, "wendland") != geo.divergence_matrix).nnz == 0
 
 
-@pytest.mark.parametrize("dist,dim,kernel", cases())
+@pytest.mark.parametrize("dist,dim,kernel", list(cases()))
 def test_corrected_gradient_is_c_inverse_transpose_times_g(dist: str, dim: int, kernel: str) -> None:
     geo = make_geometry(dist, dim, kernel)
     ker = get_kernel(kernel, dim)

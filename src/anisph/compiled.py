@@ -1,11 +1,12 @@
 """Optional compiled (numba) kernels of the hot paths; the numpy/scipy path is the reference.
 
 numba is an optional dependency (``pip install "anisph[fast]"``). When it is importable, and the
-environment variable ``ANISPH_NUMBA`` is not ``0``, four steps run here: the symmetrisation of the
+environment variable ``ANISPH_NUMBA`` is not ``0``, five steps run here: the symmetrisation of the
 tree's pair list (:mod:`anisph.neighbours`), gradient-shaped matrices straight from the pair list
-(:meth:`anisph.sph.Geometry.gradient_shaped`), the least-squares gradient weights, and the
-two-step product D blockdiag(T) G of Lukyanov-Vuik without laying out G, D or H; otherwise the
-numpy/scipy code next to each caller runs. Both give the same pairs and the same matrices to
+(G and the flux operator, :meth:`anisph.sph.Geometry.gradient_shaped`), the least-squares gradient
+weights, the two-step product D blockdiag(T) G of Lukyanov-Vuik without laying out G, D or H, and
+the AMG filter (:func:`anisph.solvers.filtered_matrix`); otherwise the numpy/scipy code next to
+each caller runs. Both give the same pairs and the same matrices to
 rounding (tests/test_compiled.py). Each kernel is written once for every dimension, parallel
 over particles where rows are independent. They compile on first use (about 5 s for all) and are
 cached on disk (``cache=True``: next to this file, or under ``NUMBA_CACHE_DIR``).
