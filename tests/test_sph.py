@@ -268,3 +268,16 @@ def test_geometry_error_paths() -> None:
         geo.tensor_divergence(np.ones((cloud.n, 2)))
     with pytest.raises(ValueError, match="tensors"):
         geo.tensor_divergence(np.ones((cloud.n, 2, 2)) * np.inf)
+
+
+def test_drop_cached_recomputes_the_same_values():
+    cloud = jitter(lattice((15, 15)), amplitude=0.2, seed=3)
+    geo = Geometry(cloud, eta=1.6, gradient="quadratic")
+    w, vf, weights = geo.w.copy(), geo.vf.copy(), geo.gradient_weights.copy()
+    pairs = geo.pairs
+    geo.drop_cached()
+    assert "w" not in geo.__dict__ and "least_squares_gradient_weights" not in geo.__dict__
+    assert geo.pairs is pairs
+    np.testing.assert_array_equal(geo.w, w)
+    np.testing.assert_array_equal(geo.vf, vf)
+    np.testing.assert_array_equal(geo.gradient_weights, weights)

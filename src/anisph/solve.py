@@ -123,7 +123,8 @@ def solve(
     module = scheme_module(scheme)
     say = progress or (lambda message: None)
     t_start = time.perf_counter()
-    if geometry is None:
+    own_geometry = geometry is None
+    if own_geometry:
         geometry = Geometry(problem.cloud, eta, kernel, gradient)
     elif geometry.cloud is not problem.cloud:
         raise ValueError("geometry was built for another cloud than problem.cloud")
@@ -157,6 +158,10 @@ def solve(
     t0 = time.perf_counter()
     A, b = system(problem, L, R, overwrite=True)
     del L
+    if own_geometry:
+        # The operators are built: the kernel sums and weights (~40 % of the solve's peak memory
+        # at 1e6) are not needed for the solve and come back on demand.
+        geometry.drop_cached()
     timings["system"] = time.perf_counter() - t0
 
     info: dict[str, Any] = {

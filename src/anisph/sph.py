@@ -116,6 +116,12 @@ class Geometry:
     def dim(self) -> int:
         return self.cloud.dim
 
+    def drop_cached(self, keep: tuple[str, ...] = ("pairs",)) -> None:
+        """Forget every cached quantity but those named in ``keep``; each is recomputed on its next use."""
+        for name in [k for k, v in type(self).__dict__.items() if isinstance(v, cached_property)]:
+            if name not in keep:
+                self.__dict__.pop(name, None)
+
     @property
     def n(self) -> int:
         return self.cloud.n
