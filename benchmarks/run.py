@@ -15,9 +15,10 @@ are reported with each figure's ratio to the reference and its peak RSS per part
 
 Whether the numba kernels ran (:mod:`anisph.compiled`) is recorded in the JSON's ``meta``; compare
 with ``ANISPH_NUMBA=0 python -m benchmarks ...`` for the numpy/scipy path. ``meta["memory"]`` is
-the rate of writing 1 GiB of fresh memory in a new process, and of writing it again: on the
-shared VMs of this project the first is ~0.3 GB/s against ~5 GB/s (memory the host has not
-backed yet), so every byte of peak RSS costs ~3 ns there and large runs are bound by it.
+the rate of writing 1 GiB of fresh memory in a new process before the stages, and of writing it
+again: on the shared VMs of this project the first is ~0.2-0.3 GB/s against ~5-10 GB/s once the
+machine has been idle a few seconds (the host reclaims freed guest memory), so every byte of peak
+RSS costs ~3-5 ns there and large runs are bound by it.
 
 The fitted cost exponent of every figure is the least-squares slope of log(time) over log(N)
 across the sizes of one dimension. mfdm has its own benchmark (:mod:`benchmarks.bench_mfdm`).
@@ -258,6 +259,8 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         parser.error(str(exc))
 
+    # Before the stages: right after a large worker the guest still holds its freed pages warm.
+    memory = run_worker({"kind": "first-touch", "bytes": 1 << 30})
     rows: list[dict] = []
     for dim, n in cases:
         rows += run_case(dim, n, args)
@@ -273,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
             "solve_tol": SOLVE_TOL, "anisph": anisph.__version__, "numpy": np.__version__, "scipy": scipy.__version__,
             "python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
             "date": time.strftime("%Y-%m-%dT%H:%M:%S"), "numba_kernels": compiled.enabled(),
-            "memory": run_worker({"kind": "first-touch", "bytes": 1 << 30}),
+            "memory": memory,
             "reference": 'cKDTree(points).query_pairs(2h, output_type="ndarray"), tree build included'}
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(json.dumps({"meta": meta, "results": rows, "exponents": slopes}, indent=2) + "\n")
