@@ -105,8 +105,8 @@ def with_identity_rows(
 
     Rows outside ``keep`` (default: all rows not in ``rows``) become zero; columns are kept, so
     the other rows still couple to the Dirichlet unknowns. Only the entries of the replaced rows
-    are rewritten; entries equal to zero are not stored. With ``overwrite`` the result reuses A's arrays (A itself is then invalid: pass a
-    CSR matrix nothing else holds); otherwise A is copied.
+    are rewritten; entries equal to zero are not stored. With ``overwrite`` the result reuses A's
+    arrays (A itself is then invalid: pass a CSR matrix nothing else holds); otherwise A is copied.
     """
     A = sp.csr_matrix(A)
     if not overwrite:

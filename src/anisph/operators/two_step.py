@@ -52,6 +52,7 @@ def two_step_matrix(
     product = geometry.divergence_matrix @ gradient_difference_matrix(pattern, pairs, pair_tensor_products(t, pairs.i, weights))
     return product if plus is None else sp.csr_matrix(difference_matrix(pattern, pairs, plus) + product)
 
+
 def assemble(
     geometry: Geometry,
     mobility: TensorField,
