@@ -2,8 +2,8 @@
 
 - ``"direct"``: SuperLU (scipy.sparse.linalg.splu, COLAMD ordering).
 - ``"amg"``: pyamg smoothed aggregation (symmetry="nonsymmetric"), built on A less its weak
-  off-diagonals (:func:`filtered_matrix`), as the preconditioner of GMRES (default) or BiCGSTAB on A
-  itself — the matrices of the corrected schemes are not symmetric.
+  off-diagonals (:func:`filtered_matrix`), one W-cycle as the preconditioner of GMRES (default) or
+  BiCGSTAB on A itself — the matrices of the corrected schemes are not symmetric.
 - ``"auto"``: direct while nnz(A) <= :data:`DIRECT_MAX_NNZ`, AMG-Krylov above.
 
 Every solve computes ||b - A x|| / ||b|| afterwards; above ``tol`` it raises
@@ -41,6 +41,12 @@ FILTER_BLOCK = 1 << 20
 
 AMG_STRENGTH = ("symmetric", {"theta": 0.0})
 """Strength of connection on the filtered matrix (the filter already removed the weak couplings)."""
+
+AMG_CYCLE = "W"
+"""Multigrid cycle of the preconditioner. The hierarchy on the filtered matrix is thin (operator
+complexity ~1.04), so a W-cycle costs about a V-cycle and holds the iteration count as N grows:
+seed system, 2D lattice, eta 2, tol 1e-8, GMRES: 1e5 particles 15 iterations / 0.98 s (V: 19 /
+1.02 s); 1e6 particles 19 iterations / 15.3 s (V: 34 / 23.0 s)."""
 
 SOLVERS = ("auto", "direct", "amg")
 KRYLOV = ("gmres", "bicgstab")
@@ -163,7 +169,7 @@ def _amg(
     bnorm = float(np.linalg.norm(b))
     history: list[float] = []
     maxit = 500 if maxiter is None else int(maxiter)
-    M = ml.aspreconditioner(cycle="V")
+    M = ml.aspreconditioner(cycle=AMG_CYCLE)
     # Krylov's own stopping test uses the preconditioned (GMRES) or recursive (BiCGSTAB) residual;
     # iterate a little past tol and let the true-residual check decide.
     if krylov == "gmres":
@@ -184,5 +190,6 @@ def _amg(
         "setup_time": t1 - t0,
         "solve_time": t2 - t1,
         "levels": len(ml.levels),
+        "cycle": AMG_CYCLE,
         "operator_complexity": float(ml.operator_complexity()),
     }
