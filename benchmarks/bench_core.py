@@ -36,6 +36,7 @@ import scipy
 from scipy.spatial import cKDTree
 
 import anisph
+from anisph import compiled
 from anisph.cloud import ParticleCloud, lattice
 from anisph.neighbours import neighbour_pairs
 from anisph.sph import Geometry
@@ -126,23 +127,45 @@ def worker(spec: dict) -> dict:
     return out
 
 
-def run_stage(spec: dict) -> dict:
-    proc = subprocess.run(
-        [sys.executable, "-m", "benchmarks.bench_core", "--worker", json.dumps(spec)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
+def run_worker(module: str, spec: dict) -> dict:
+    """Run ``python -m module --worker spec`` in a fresh process (its own peak RSS); its last stdout line is JSON."""
+    proc = subprocess.run([sys.executable, "-m", module, "--worker", json.dumps(spec)], cwd=ROOT,
+                          capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"worker {spec} failed:\n{proc.stderr}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+def environment() -> dict:
+    """Versions, machine, date, the numba switch and the reference of every benchmark's JSON meta."""
+    return {
+        "anisph": anisph.__version__, "numpy": np.__version__, "scipy": scipy.__version__,
+        "python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
+        "date": time.strftime("%Y-%m-%dT%H:%M:%S"), "numba_kernels": compiled.enabled(),
+        "reference": 'cKDTree(points).query_pairs(2h, output_type="ndarray"), tree build included',
+    }
+
+
+def merged(path: Path, rows: list[dict], key) -> list[dict]:
+    """The rows already in ``path`` whose ``key`` no new row has, then ``rows`` (for ``--append``)."""
+    if not path.exists():
+        return rows
+    fresh = {key(r) for r in rows}
+    return [r for r in json.loads(path.read_text())["results"] if key(r) not in fresh] + rows
+
+
+def write_results(path: Path, meta: dict, rows: list[dict], **extra) -> None:
+    """Write {"meta": meta, "results": rows, **extra} as JSON to ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"meta": meta, "results": rows, **extra}, indent=2) + "\n")
+    print(f"written {path}")
+
+
 def run_case(dim: int, n: int, args: argparse.Namespace) -> dict:
     spec = {"dim": dim, "n": n, "eta": args.eta, "kernel": args.kernel, "amplitude": args.amplitude,
             "seed": args.seed, "repeats": args.repeats, "warmup": args.warmup}
-    pairs_run = run_stage({**spec, "stage": "pairs"})
-    g_run = run_stage({**spec, "stage": "G"})
+    pairs_run = run_worker("benchmarks.bench_core", {**spec, "stage": "pairs"})
+    g_run = run_worker("benchmarks.bench_core", {**spec, "stage": "G"})
     med = statistics.median
     bare_p, bare_g = med(pairs_run["bare"]), med(g_run["bare"])
     return {
@@ -209,16 +232,9 @@ def main(argv: list[str] | None = None) -> int:
           "process, right: G process)")
     print(format_table(rows))
 
-    meta = {
-        "eta": args.eta, "kernel": args.kernel, "amplitude": args.amplitude, "seed": args.seed,
-        "repeats": args.repeats, "warmup": args.warmup, "anisph": anisph.__version__, "numpy": np.__version__,
-        "scipy": scipy.__version__, "python": platform.python_version(), "machine": platform.machine(),
-        "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%dT%H:%M:%S"),
-        "reference": 'cKDTree(points).query_pairs(2h, output_type="ndarray"), tree build included',
-    }
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(json.dumps({"meta": meta, "results": rows}, indent=2) + "\n")
-    print(f"written {args.output}")
+    meta = {"eta": args.eta, "kernel": args.kernel, "amplitude": args.amplitude, "seed": args.seed,
+            "repeats": args.repeats, "warmup": args.warmup, **environment()}
+    write_results(args.output, meta, rows)
     return 0
 
 

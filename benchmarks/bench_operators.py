@@ -27,22 +27,18 @@ import argparse
 import gc
 import json
 import math
-import os
-import platform
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-import scipy
 
 import anisph
 from anisph.operators import SCHEMES
 from anisph.sph import Geometry
 from anisph.tensors import TensorField
-from benchmarks.bench_core import jittered_lattice, parse_sizes, peak_rss_mb, time_bare
+from benchmarks.bench_core import environment, jittered_lattice, parse_sizes, peak_rss_mb, merged, run_worker, time_bare, write_results
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SIZES = ["2:1e5,1e6", "3:1e5"]
@@ -97,22 +93,10 @@ def worker(spec: dict) -> dict:
     return out
 
 
-def run_worker(spec: dict) -> dict:
-    proc = subprocess.run(
-        [sys.executable, "-m", "benchmarks.bench_operators", "--worker", json.dumps(spec)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
-    if proc.returncode != 0:
-        raise RuntimeError(f"worker {spec} failed:\n{proc.stderr}")
-    return json.loads(proc.stdout.strip().splitlines()[-1])
-
-
 def run_case(dim: int, n: int, eta: float, scheme: str, args: argparse.Namespace) -> dict:
     spec = {"dim": dim, "n": n, "eta": eta, "scheme": scheme, "kernel": args.kernel,
             "amplitude": args.amplitude, "seed": args.seed, "repeats": args.repeats}
-    raw = run_worker(spec)
+    raw = run_worker("benchmarks.bench_operators", spec)
     med = statistics.median
     bare = med(raw["bare"])
     return {
@@ -188,19 +172,9 @@ def main(argv: list[str] | None = None) -> int:
           "'-pairs' = total without the pair search; 'scheme' = on a warm Geometry")
     print(format_table(rows))
 
-    meta = {
-        "kernel": args.kernel, "amplitude": args.amplitude, "seed": args.seed, "repeats": args.repeats,
-        "tensor": "constant full (see full_tensor)", "anisph": anisph.__version__, "numpy": np.__version__,
-        "scipy": scipy.__version__, "python": platform.python_version(), "machine": platform.machine(),
-        "cpus": os.cpu_count(), "date": time.strftime("%Y-%m-%dT%H:%M:%S"),
-        "reference": 'cKDTree(points).query_pairs(2h, output_type="ndarray"), tree build included',
-    }
-    if args.append and args.output.exists():
-        fresh = {case_key(r) for r in rows}
-        rows = [r for r in json.loads(args.output.read_text())["results"] if case_key(r) not in fresh] + rows
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(json.dumps({"meta": meta, "results": rows}, indent=2) + "\n")
-    print(f"written {args.output}")
+    meta = {"kernel": args.kernel, "amplitude": args.amplitude, "seed": args.seed, "repeats": args.repeats,
+            "tensor": "constant full (see full_tensor)", **environment()}
+    write_results(args.output, meta, merged(args.output, rows, case_key) if args.append else rows)
     return 0
 
 

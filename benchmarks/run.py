@@ -34,25 +34,20 @@ from __future__ import annotations
 import argparse
 import gc
 import json
-import os
-import platform
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-import scipy
 
 import anisph
-from anisph import compiled
 from anisph.cases import get_case
 from anisph.solve import flux_operator, system
 from anisph.solvers import solve_linear
 from anisph.sph import Geometry
 from benchmarks import bench_core, bench_operators
-from benchmarks.bench_core import jittered_lattice, parse_sizes, peak_rss_mb, time_bare
+from benchmarks.bench_core import jittered_lattice, merged, parse_sizes, peak_rss_mb, time_bare, write_results
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SIZES = ["2:1e4,1e5,1e6", "3:1e5,1e6"]
@@ -132,11 +127,7 @@ WORKERS = {"core": bench_core.worker, "operator": bench_operators.worker, "solve
 
 
 def run_worker(spec: dict) -> dict:
-    proc = subprocess.run([sys.executable, "-m", "benchmarks.run", "--worker", json.dumps(spec)], cwd=ROOT,
-                          capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f"worker {spec} failed:\n{proc.stderr}")
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    return bench_core.run_worker("benchmarks.run", spec)
 
 
 def row(dim: int, n: int, figure: str, eta: float, times: list[float], bare: list[float], rss_mb: float,
@@ -264,23 +255,15 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict] = []
     for dim, n in cases:
         rows += run_case(dim, n, args)
-    if args.append and args.output.exists():
-        key = lambda r: (r["dim"], r["n"], r["figure"], r["eta"])  # noqa: E731
-        fresh = {key(r) for r in rows}
-        rows = [r for r in json.loads(args.output.read_text())["results"] if key(r) not in fresh] + rows
+    if args.append:
+        rows = merged(args.output, rows, lambda r: (r["dim"], r["n"], r["figure"], r["eta"]))
     slopes = exponents(rows)
     print(f"median of {args.repeats}; 'x bare' = time / bare cKDTree.query_pairs(2h) timed in the same process; "
           "RSS = peak of the stage's worker process; B/part = RSS bytes per particle")
     print(format_table(rows, slopes))
     meta = {"kernel": args.kernel, "amplitude": args.amplitude, "seed": args.seed, "repeats": args.repeats,
-            "solve_tol": SOLVE_TOL, "anisph": anisph.__version__, "numpy": np.__version__, "scipy": scipy.__version__,
-            "python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
-            "date": time.strftime("%Y-%m-%dT%H:%M:%S"), "numba_kernels": compiled.enabled(),
-            "memory": memory,
-            "reference": 'cKDTree(points).query_pairs(2h, output_type="ndarray"), tree build included'}
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(json.dumps({"meta": meta, "results": rows, "exponents": slopes}, indent=2) + "\n")
-    print(f"written {args.output}")
+            "solve_tol": SOLVE_TOL, "memory": memory, **bench_core.environment()}
+    write_results(args.output, meta, rows, exponents=slopes)
     return 0
 
 
