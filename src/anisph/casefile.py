@@ -284,6 +284,16 @@ def _case_reference(r: _Reader, spec: Mapping[str, Any], where: str) -> Any:
         raise r.error(where, str(exc), type(exc)) from None
 
 
+def _table_case(r: _Reader, value: Mapping[str, Any], where: str, cloud: ParticleCloud) -> Any:
+    """The case of a table value { case = "name", <options> }, checked against the cloud's dimension."""
+    if "case" not in value:
+        raise r.error(where, "a table value must be a case reference { case = \"name\", <options> }")
+    case = _case_reference(r, value, where)
+    if case.dim != cloud.dim:
+        raise r.error(where, f"case {case.name!r} is {case.dim}D, the cloud is {cloud.dim}D")
+    return case
+
+
 def _top_case(r: _Reader, doc: Mapping[str, Any]) -> Any:
     if "case" not in doc:
         return None
@@ -461,11 +471,7 @@ def _field(r: _Reader, table: Mapping[str, Any], key: str, table_name: str, clou
             return _keyed(r, where, lambda pts, nrm: expr(pts, **{f"n{a}": nrm[:, k] for k, a in enumerate("xyz"[: cloud.dim])}))
         return _keyed(r, where, expr)
     if isinstance(value, dict):
-        if "case" not in value:
-            raise r.error(where, "a table value must be a case reference { case = \"name\", <options> }")
-        case = _case_reference(r, value, where)
-        if case.dim != cloud.dim:
-            raise r.error(where, f"case {case.name!r} is {case.dim}D, the cloud is {cloud.dim}D")
+        case = _table_case(r, value, where, cloud)
         if role == "neumann":
             return lambda pts, nrm: np.einsum("nd,nd->n", case.flux(pts), nrm)
         if role == "mobility":
@@ -497,12 +503,7 @@ def _exact_flux(r: _Reader, table: Mapping[str, Any], cloud: ParticleCloud) -> C
     value = table["flux"]
     where = "[exact] flux"
     if isinstance(value, dict):
-        if "case" not in value:
-            raise r.error(where, "a table value must be a case reference { case = \"name\", <options> }")
-        case = _case_reference(r, value, where)
-        if case.dim != cloud.dim:
-            raise r.error(where, f"case {case.name!r} is {case.dim}D, the cloud is {cloud.dim}D")
-        return case.flux
+        return _table_case(r, value, where, cloud).flux
     if not isinstance(value, list) or len(value) != cloud.dim:
         raise r.error(where, f"must be a list of {cloud.dim} numbers or expressions (one per axis), got {_kind(value)}", TypeError)
     parts = [_component(r, v, f"{where}[{k}]", cloud) for k, v in enumerate(value)]

@@ -77,10 +77,11 @@ def two_step_product(
 
 
 def least_squares_normal(
-    indptr: NDArray[np.int64], x: NDArray[np.float64], h: float, omega: NDArray[np.float64], k: int
+    indptr: NDArray[np.int64], x: NDArray[np.float64], h: float, omega: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """A_I = sum_J omega_IJ phi_IJ phi_IJ^T, phi = (s, s_a s_b for a <= b), s = x_IJ / h, (N, k, k); x is (P, d)."""
-    return _normal(indptr, x, float(h), omega, k)
+    """A_I = sum_J omega_IJ phi_IJ phi_IJ^T, phi = (s, s_a s_b for a <= b), s = x_IJ / h, (N, k, k); x is (P, d), k = d (d + 3) / 2."""
+    d = x.shape[1]
+    return _normal(indptr, x, float(h), omega, d * (d + 3) // 2)
 
 
 def least_squares_weights(

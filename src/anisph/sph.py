@@ -245,7 +245,7 @@ class Geometry:
         omega = self.times_vj(self.w)
         fast = compiled.enabled()
         if fast:
-            normal = compiled.least_squares_normal(pairs.indptr, pairs.x, self.h, omega, k)
+            normal = compiled.least_squares_normal(pairs.indptr, pairs.x, self.h, omega)
         else:
             s = pairs.x / self.h
             phi = [s[:, a] for a in range(d)] + [s[:, a] * s[:, b] for a in range(d) for b in range(a, d)]

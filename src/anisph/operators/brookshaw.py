@@ -12,11 +12,21 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import scipy.sparse as sp
+from numpy.typing import NDArray
 
 from ..assembly import difference_matrix
 from ..sph import Geometry
 from ..tensors import TensorField, pair_coefficient
+
+
+def kernel_sum_coefficients(geometry: Geometry, m: NDArray[np.float64], mean: str = "harmonic") -> NDArray[np.float64]:
+    """a_IJ = V_J c_IJ F_IJ (P,) for the scalar field m (N,): the pair weights of every kernel-sum Laplacian."""
+    pairs = geometry.pairs
+    coeff = pair_coefficient(m, pairs.i, pairs.j, mean)
+    coeff *= geometry.vf
+    return coeff
 
 
 def assemble(
@@ -43,10 +53,8 @@ def assemble(
     -------
     scipy.sparse.csr_matrix, (N, N)
     """
-    pairs = geometry.pairs
     m = mobility.scalar(geometry.cloud.points)
-    coeff = geometry.vf * pair_coefficient(m, pairs.i, pairs.j, mean)
-    matrix = difference_matrix(geometry.pattern, pairs, coeff)
+    matrix = difference_matrix(geometry.pattern, geometry.pairs, kernel_sum_coefficients(geometry, m, mean))
     if info is not None:
         info.update(scheme="brookshaw", mean=mean, nnz=matrix.nnz)
     return matrix

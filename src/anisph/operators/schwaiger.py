@@ -21,7 +21,8 @@ from numpy.typing import NDArray
 from ..assembly import difference_matrix
 from ..sph import Geometry
 from ..neighbours import pair_blocks
-from ..tensors import TensorField, pair_coefficient, pair_tensor_products
+from ..tensors import TensorField, pair_tensor_products
+from .brookshaw import kernel_sum_coefficients
 
 
 def normalisation(geometry: Geometry) -> NDArray[np.float64]:
@@ -55,8 +56,7 @@ def spherical_coefficients(
         k = int(np.argmax(~(np.isfinite(m) & (m > 0))))
         raise ValueError(f"m must be positive and finite; particle {k} has m = {m[k]}")
     pairs = geometry.pairs
-    coeff = pair_coefficient(m, pairs.i, pairs.j, mean)
-    coeff *= geometry.vf
+    coeff = kernel_sum_coefficients(geometry, m, mean)
     if not normalised_only:
         moment = 2.0 * m[:, None] * geometry.first_moment
         coeff -= pair_tensor_products(moment[:, None, :], pairs.i, geometry.gradient_weights)[:, 0]

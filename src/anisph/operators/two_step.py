@@ -19,9 +19,9 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from .. import compiled
-from ..assembly import difference_matrix, gradient_difference_matrix
+from ..assembly import difference_matrix
 from ..sph import Geometry
-from ..tensors import TensorField, pair_tensor_products
+from ..tensors import TensorField
 
 
 def two_step_matrix(
@@ -48,9 +48,8 @@ def two_step_matrix(
         s_pairs = np.zeros(len(pairs)) if plus is None else plus
         indptr, indices, data = compiled.two_step_product(pairs.indptr, pairs.j, weights, t.reshape(-1, d, d), s_pairs)
         return sp.csr_matrix((data, indices, indptr), shape=(geometry.n, geometry.n))
-    pattern = geometry.pattern
-    product = geometry.divergence_matrix @ gradient_difference_matrix(pattern, pairs, pair_tensor_products(t, pairs.i, weights))
-    return product if plus is None else sp.csr_matrix(difference_matrix(pattern, pairs, plus) + product)
+    product = geometry.divergence_matrix @ geometry.gradient_shaped(weights, t)
+    return product if plus is None else sp.csr_matrix(difference_matrix(geometry.pattern, pairs, plus) + product)
 
 
 def assemble(
