@@ -18,6 +18,7 @@ temporaries as for their arithmetic.
 
 from __future__ import annotations
 
+import contextlib
 import os
 
 import numpy as np
@@ -27,6 +28,11 @@ try:
     import numba
 except ImportError:  # the numpy path needs no compiler
     numba = None
+
+try:
+    from threadpoolctl import threadpool_limits
+except ImportError:  # installed with numba by the "fast" extra; without it only speed differs
+    threadpool_limits = None
 
 ENV = "ANISPH_NUMBA"
 """Set to 0 to use the numpy/scipy path even where numba is installed."""
@@ -38,6 +44,19 @@ CHUNKS_PER_THREAD = 8
 def enabled() -> bool:
     """Whether the compiled kernels are used: numba importable and ``ANISPH_NUMBA`` not ``0``."""
     return numba is not None and os.environ.get(ENV, "1") != "0"
+
+
+def exclusive_threads() -> contextlib.AbstractContextManager:
+    """Context in which BLAS runs on one thread, so that the parallel kernels have the cores to themselves.
+
+    OpenBLAS threads keep spinning for a while after each call (GMRES's dot products): interleaved
+    with the matrix-free products they took a core from them (1e5 seed system, 15 GMRES
+    iterations: 1.7 s instead of 1.0 s; 1e6: 16.1 s instead of 14.5 s). Uses threadpoolctl,
+    installed with numba by the "fast" extra; a no-op without it.
+    """
+    if threadpool_limits is None:
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def _chunks(n: int) -> NDArray[np.int64]:
@@ -156,6 +175,58 @@ def filtered_csr(
     out_indices = np.empty(out_indptr[-1], dtype=indices.dtype)
     out_data = np.empty(out_indptr[-1])
     _filter_fill(indptr, indices, data, float(theta), lumped, has_diag, out_indptr, out_indices, out_data)
+    return out_indptr, out_indices, out_data
+
+
+def two_step_apply(
+    indptr: NDArray[np.int64],
+    j: NDArray[np.integer],
+    weights: NDArray[np.float64],
+    tensors: NDArray[np.float64],
+    s_pairs: NDArray[np.float64],
+    p: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """(S + D blockdiag(T) G) p on the pair list, (N,): two passes, no matrix.
+
+    g_I = sum_J w_IJ (p_J - p_I), q_I = T_I g_I, then y_I = sum_K w_IK . (q_K - q_I) +
+    sum_J s_IJ (p_J - p_I); the arguments are those of :func:`two_step_product` (``s_pairs``
+    may be empty for S = 0).
+    """
+    x = np.ascontiguousarray(p, dtype=np.float64)
+    t = np.ascontiguousarray(tensors, dtype=np.float64)
+    q = _tensor_gradient(indptr, j, weights, t, x)
+    return _divergence_plus(indptr, j, weights, q, s_pairs, x)
+
+
+def tensor_gradient(
+    indptr: NDArray[np.int64], j: NDArray[np.integer], weights: NDArray[np.float64], tensors: NDArray[np.float64], p: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """T_I sum_J w_IJ (p_J - p_I), (N, d), for tensors (N, d, d) or (1, d, d): the gradient (T = I) or the flux (T = -M) of p."""
+    return _tensor_gradient(indptr, j, weights, np.ascontiguousarray(tensors, dtype=np.float64), np.ascontiguousarray(p, dtype=np.float64))
+
+
+def two_step_compact(
+    indptr: NDArray[np.int64],
+    j: NDArray[np.integer],
+    weights: NDArray[np.float64],
+    tensors: NDArray[np.float64],
+    s_pairs: NDArray[np.float64],
+) -> tuple[NDArray[np.int64], NDArray[np.integer], NDArray[np.float64]]:
+    """CSR arrays of S + D blockdiag(T) G restricted to the pair pattern, the rest of each row lumped into its diagonal.
+
+    Row I holds the columns of its pairs in their order, then I (the layout of
+    :class:`anisph.assembly.StencilPattern`); entries of the product outside the pattern (the
+    neighbours of neighbours, 2h < r < 4h) are added to the diagonal, so row sums are those of the
+    full product. Same arithmetic as :func:`two_step_product`, but only P + N entries are stored.
+    """
+    n = len(indptr) - 1
+    w_diag = -_row_sums(indptr, weights)
+    s_diag = -_row_sums(indptr, s_pairs[:, None])[:, 0] if len(s_pairs) else np.zeros(n)
+    out_indptr = indptr + np.arange(n + 1, dtype=np.int64)
+    out_indices = np.empty(out_indptr[-1], dtype=j.dtype)
+    out_data = np.empty(out_indptr[-1])
+    t = np.ascontiguousarray(tensors, dtype=np.float64)
+    _compact_fill(indptr, j, weights, w_diag, t, s_pairs, s_diag, _chunks(n), out_indptr, out_indices, out_data)
     return out_indptr, out_indices, out_data
 
 
@@ -342,6 +413,98 @@ if numba is not None:
                 for q in range(indptr[i], indptr[i + 1]):
                     out_data[pos[j[q]]] += s_pairs[q]
                 out_data[pos[i]] += s_diag[i]
+
+
+    @_jit
+    def _tensor_gradient(indptr, j, w, t, p):  # pragma: no cover - compiled
+        n = len(indptr) - 1
+        dim = w.shape[1]
+        constant = t.shape[0] == 1
+        out = np.empty((n, dim))
+        for i in numba.prange(n):
+            g = np.zeros(dim)
+            pi = p[i]
+            for q in range(indptr[i], indptr[i + 1]):
+                dp = p[j[q]] - pi
+                for a in range(dim):
+                    g[a] += w[q, a] * dp
+            ti = 0 if constant else np.int64(i)
+            for a in range(dim):
+                acc = 0.0
+                for b in range(dim):
+                    acc += t[ti, a, b] * g[b]
+                out[i, a] = acc
+        return out
+
+    @_jit
+    def _divergence_plus(indptr, j, w, v, s_pairs, p):  # pragma: no cover - compiled
+        n = len(indptr) - 1
+        dim = w.shape[1]
+        with_s = len(s_pairs) > 0
+        out = np.empty(n)
+        for i in numba.prange(n):
+            acc = 0.0
+            pi = p[i]
+            for q in range(indptr[i], indptr[i + 1]):
+                k = j[q]
+                for a in range(dim):
+                    acc += w[q, a] * (v[k, a] - v[i, a])
+                if with_s:
+                    acc += s_pairs[q] * (p[k] - pi)
+            out[i] = acc
+        return out
+
+    @_jit
+    def _compact_fill(indptr, j, w, w_diag, t, s_pairs, s_diag, bounds, out_indptr, out_indices, out_data):  # pragma: no cover - compiled
+        n = len(indptr) - 1
+        dim = w.shape[1]
+        constant = t.shape[0] == 1
+        with_s = len(s_pairs) > 0
+        for c in numba.prange(len(bounds) - 1):
+            # pos[col]: the entry of column col in the current row; below the row's start = outside its pattern.
+            pos = np.full(n, -1, dtype=np.int64)
+            dv = np.empty(dim)
+            u = np.empty(dim)
+            for i in range(bounds[c], bounds[c + 1]):
+                start = out_indptr[i]
+                diag = out_indptr[i + 1] - 1
+                for q in range(indptr[i], indptr[i + 1]):
+                    e = start + q - indptr[i]
+                    pos[j[q]] = e
+                    out_indices[e] = j[q]
+                    out_data[e] = s_pairs[q] if with_s else 0.0
+                pos[i] = diag
+                out_indices[diag] = i
+                out_data[diag] = s_diag[i]
+                lumped = 0.0
+                for q in range(indptr[i], indptr[i + 1] + 1):
+                    if q < indptr[i + 1]:
+                        k = j[q]
+                        for a in range(dim):
+                            dv[a] = w[q, a]
+                    else:
+                        k = i
+                        for a in range(dim):
+                            dv[a] = w_diag[i, a]
+                    tk = 0 if constant else k
+                    for b in range(dim):
+                        acc = 0.0
+                        for a in range(dim):
+                            acc += dv[a] * t[tk, a, b]
+                        u[b] = acc
+                    for r in range(indptr[k], indptr[k + 1] + 1):
+                        if r < indptr[k + 1]:
+                            col = j[r]
+                            v = _dot(u, w, r, dim)
+                        else:
+                            col = k
+                            v = _dot(u, w_diag, k, dim)
+                        e = pos[col]
+                        if e >= start:
+                            out_data[e] += v
+                        else:
+                            lumped += v
+                out_data[diag] += lumped
 
     @numba.njit(cache=True, inline="always")
     def _dot(v, b, r, dim):  # pragma: no cover - compiled

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -14,7 +13,6 @@ from .problem import Problem
 from .sph import Geometry
 
 
-@dataclass(eq=False)
 class Solution:
     """Pressure and flux of a solved :class:`Problem`.
 
@@ -26,16 +24,44 @@ class Solution:
     rhs : (N,) right-hand side b
     flux_operator : CSR (N d, N) F with flux.ravel() == F @ pressure (rows I d + a)
     info : dict of scheme, eta, kernel, h, sizes, timings (s), solver, iterations, residual
+
+    ``matrix`` and ``flux_operator`` may be given as callables that build them: they are then
+    assembled on first access and kept (a matrix-free solve never needs them; at 1e6 particles
+    they are the largest arrays of a solve).
     """
 
-    problem: Problem
-    geometry: Geometry
-    pressure: NDArray[np.float64]
-    flux: NDArray[np.float64]
-    matrix: sp.csr_matrix
-    rhs: NDArray[np.float64]
-    flux_operator: sp.csr_matrix
-    info: dict[str, Any] = field(default_factory=dict)
+    def __init__(
+        self,
+        problem: Problem,
+        geometry: Geometry,
+        pressure: NDArray[np.float64],
+        flux: NDArray[np.float64],
+        matrix: sp.csr_matrix | Callable[[], sp.csr_matrix],
+        rhs: NDArray[np.float64],
+        flux_operator: sp.csr_matrix | Callable[[], sp.csr_matrix],
+        info: dict[str, Any] | None = None,
+    ) -> None:
+        self.problem = problem
+        self.geometry = geometry
+        self.pressure = pressure
+        self.flux = flux
+        self.rhs = rhs
+        self.info = {} if info is None else info
+        self._built = {"matrix": matrix, "flux_operator": flux_operator}
+
+    def _get(self, name: str) -> sp.csr_matrix:
+        value = self._built[name]
+        if callable(value):
+            value = self._built[name] = value()
+        return value
+
+    @property
+    def matrix(self) -> sp.csr_matrix:
+        return self._get("matrix")
+
+    @property
+    def flux_operator(self) -> sp.csr_matrix:
+        return self._get("flux_operator")
 
     @property
     def cloud(self) -> Any:

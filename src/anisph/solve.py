@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from . import compiled
@@ -37,8 +38,9 @@ from .kernels import Kernel
 from .operators import DEFAULT_SCHEME, scheme_module
 from .problem import Problem
 from .solution import Solution
-from .solvers import solve_linear
-from .sph import Geometry
+from .matrix_free import SystemOperator
+from .solvers import DIRECT_MAX_NNZ, solve_linear
+from .sph import GRADIENT_WEIGHTS, Geometry
 
 DEFAULT_GRADIENT = "quadratic"
 """The <grad p> of the correction terms and Neumann rows in :func:`solve` (see its ``gradient``)."""
@@ -50,6 +52,27 @@ def flux_operator(geometry: Geometry, mobility: NDArray[np.float64], method: str
     return geometry.gradient_shaped(w, -np.asarray(mobility, dtype=np.float64))
 
 
+def flux_values(
+    geometry: Geometry, mobility: NDArray[np.float64], pressure: NDArray[np.float64], method: str = "quadratic"
+) -> NDArray[np.float64]:
+    """u_I = -M_I <grad p>_I, (N, d), with the gradient ``method``: F p, without F where numba runs."""
+    n, d = geometry.n, geometry.dim
+    if not compiled.enabled():
+        return (flux_operator(geometry, mobility, method) @ pressure).reshape(n, d)
+    pairs = geometry.pairs
+    w = geometry.gradient_weights_for(method)
+    tensors = -np.asarray(mobility, dtype=np.float64).reshape(-1, d, d)
+    return compiled.tensor_gradient(pairs.indptr, pairs.j, w, tensors, np.asarray(pressure, dtype=np.float64))
+
+
+def rhs(problem: Problem) -> NDArray[np.float64]:
+    """Right-hand side b: g on unknown rows, p_D on Dirichlet rows, -q_N on Neumann rows."""
+    b = np.where(problem.unknown_mask, problem.source_values, 0.0)
+    b[problem.dirichlet_mask] = problem.dirichlet_values
+    b[problem.neumann_mask] = -problem.neumann_values
+    return b
+
+
 def system(
     problem: Problem, L: sp.csr_matrix, R: sp.csr_matrix | None = None, overwrite: bool = False
 ) -> tuple[sp.csr_matrix, NDArray[np.float64]]:
@@ -57,20 +80,34 @@ def system(
 
     ``R`` (n_Neumann, N) holds the Neumann flux balances R p = q_N (:func:`anisph.neumann.neumann_rows`);
     they enter as -R p = -q_N, so a positive stencil gives a Z-matrix row. ``overwrite`` builds A
-    in L's own arrays (no copy of the largest matrix; L is invalid afterwards).
+    in L's own arrays (no copy of the largest matrix; L is invalid afterwards). The matrix-free
+    form is :class:`anisph.matrix_free.SystemOperator`.
     """
     n = problem.cloud.n
     A = with_identity_rows(L, problem.dirichlet_mask, keep=problem.unknown_mask, scale=-1.0, overwrite=overwrite)
-    b = np.where(problem.unknown_mask, problem.source_values, 0.0)
-    b[problem.dirichlet_mask] = problem.dirichlet_values
     if problem.neumann_mask.any():
         if R is None:
             raise ValueError("the problem has Neumann particles: system() needs their rows R")
         rows = np.flatnonzero(problem.neumann_mask)
         scatter = sp.csr_matrix((np.ones(len(rows)), rows, np.arange(len(rows) + 1)), shape=(len(rows), n)).T
         A = A - scatter @ sp.csr_matrix(R)
-        b[rows] = -problem.neumann_values
-    return sp.csr_matrix(A), b
+    return sp.csr_matrix(A), rhs(problem)
+
+
+def _matrix_free_wanted(choice: bool | None, module: Any, scheme: str, solver: str, geometry: Geometry) -> bool:
+    if choice is None:
+        # The matrix-free form pays where AMG would run: estimate nnz of the 4h stencil as 2^d
+        # times the 2h one.
+        estimate = 2**geometry.dim * (len(geometry.pairs) + geometry.n)
+        large = solver == "amg" or (solver == "auto" and estimate > DIRECT_MAX_NNZ)
+        return hasattr(module, "operator") and compiled.enabled() and large
+    if not isinstance(choice, bool):
+        raise TypeError(f"matrix_free must be True, False or None (automatic), got {choice!r}")
+    if choice and not hasattr(module, "operator"):
+        raise ValueError(f"matrix_free=True: scheme {scheme!r} has no matrix-free form (lukyanov-vuik has)")
+    if choice and solver == "direct":
+        raise ValueError("matrix_free=True needs an iterative solver: solver='direct' factorises the matrix")
+    return choice
 
 
 def solve(
@@ -88,6 +125,7 @@ def solve(
     krylov: str = "gmres",
     geometry: Geometry | None = None,
     neumann_tol: float = 0.05,
+    matrix_free: bool | None = None,
     progress: Callable[[str], None] | None = None,
     **scheme_options: Any,
 ) -> Solution:
@@ -115,6 +153,11 @@ def solve(
     krylov : "gmres" or "bicgstab"
     geometry : a ready Geometry of ``problem.cloud`` to reuse pairs and gradients across solves
     neumann_tol : largest relative imbalance accepted for pure Neumann data
+    matrix_free : apply the operator without assembling it (:mod:`anisph.matrix_free`; schemes with an
+        ``operator`` form: lukyanov-vuik with a deviatoric part), AMG built on its 2h part. None
+        (default): where numba runs and AMG would be used (the 4h system estimated above
+        :data:`anisph.solvers.DIRECT_MAX_NNZ`). ``solution.matrix`` is then assembled on first access,
+        and ``info["nnz"]`` counts the stored 2h preconditioner matrix.
     progress : callable receiving one-line progress messages (the library never prints)
     **scheme_options : passed to the scheme's assemble (e.g. mean="arithmetic")
     """
@@ -128,6 +171,11 @@ def solve(
         geometry = Geometry(problem.cloud, eta, kernel, gradient)
     elif geometry.cloud is not problem.cloud:
         raise ValueError("geometry was built for another cloud than problem.cloud")
+    if flux not in GRADIENT_WEIGHTS:
+        raise ValueError(f"flux must be one of {', '.join(GRADIENT_WEIGHTS)}, got {flux!r}")
+    rows_method = geometry.gradient_method if neumann_rows is None else neumann_rows
+    if rows_method not in NEUMANN_ROWS:
+        raise ValueError(f"neumann_rows must be one of {', '.join(NEUMANN_ROWS)}, got {rows_method!r}")
     timings: dict[str, float] = {}
 
     t0 = time.perf_counter()
@@ -137,31 +185,40 @@ def solve(
 
     t0 = time.perf_counter()
     scheme_info: dict[str, Any] = {}
-    L = module.assemble(geometry, problem.mobility, info=scheme_info, **scheme_options)
+    if _matrix_free_wanted(matrix_free, module, scheme, solver, geometry):
+        L = module.operator(geometry, problem.mobility, info=scheme_info, **scheme_options)
+    else:
+        L = module.assemble(geometry, problem.mobility, info=scheme_info, **scheme_options)
+    unassembled = not sp.issparse(L)
     timings["assembly"] = time.perf_counter() - t0
-    say(f"assembly ({scheme}): nnz {L.nnz} in {timings['assembly']:.2f} s")
+    form = "matrix-free" if unassembled else f"nnz {L.nnz}"
+    say(f"assembly ({scheme}): {form} in {timings['assembly']:.2f} s")
 
     t0 = time.perf_counter()
-    F = flux_operator(geometry, problem.mobility_values, flux)
-    rows_method = geometry.gradient_method if neumann_rows is None else neumann_rows
-    if rows_method not in NEUMANN_ROWS:
-        raise ValueError(f"neumann_rows must be one of {', '.join(NEUMANN_ROWS)}, got {rows_method!r}")
+    F: sp.csr_matrix | None = None
     R = None
     if problem.neumann_mask.any():
-        if rows_method == "positive":
-            rows_flux = None
-        else:
-            rows_flux = F if rows_method == flux else flux_operator(geometry, problem.mobility_values, rows_method)
+        rows_flux = None
+        if rows_method != "positive":
+            rows_flux = flux_operator(geometry, problem.mobility_values, rows_method)
+            if rows_method == flux:
+                F = rows_flux
         R, neumann_info = neumann_rows_of(problem, geometry, rows_method, rows_flux)
         scheme_info.update(neumann_info)
-    timings["flux_operator"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    A, b = system(problem, L, R, overwrite=True)
-    del L
+    b = rhs(problem)
+    if unassembled:
+        A: sp.csr_matrix | SystemOperator = SystemOperator(problem, L, R)
+        preconditioner, _ = system(problem, L.compact(), R, overwrite=True)
+        nnz = preconditioner.nnz
+    else:
+        A, _ = system(problem, L, R, overwrite=True)
+        preconditioner, nnz = None, A.nnz
+        del L
     if own_geometry:
-        # The operators are built: the kernel sums and weights (~40 % of the solve's peak memory
-        # at 1e6) are not needed for the solve and come back on demand.
-        geometry.drop_cached()
+        # The operators are built: the kernel sums and the other weights (~40 % of the solve's
+        # peak memory at 1e6) are not needed for the solve and come back on demand.
+        keep = {"pairs", GRADIENT_WEIGHTS[flux]} | ({GRADIENT_WEIGHTS[geometry.gradient_method]} if unassembled else set())
+        geometry.drop_cached(keep=tuple(keep))
     timings["system"] = time.perf_counter() - t0
 
     info: dict[str, Any] = {
@@ -172,7 +229,8 @@ def solve(
         "n": problem.cloud.n,
         "dim": problem.cloud.dim,
         "pairs": len(pairs),
-        "nnz": int(A.nnz),
+        "nnz": int(nnz),
+        "matrix_free": unassembled,
         "flux_method": flux,
         "gradient": geometry.gradient_method,
         "compiled": compiled.enabled(),
@@ -183,38 +241,62 @@ def solve(
 
     t0 = time.perf_counter()
     if problem.pure_neumann:
-        p, lin = _solve_pure_neumann(problem, A, b, solver, tol, maxiter, krylov, neumann_tol)
+        p, lin = _solve_pure_neumann(problem, A, b, solver, tol, maxiter, krylov, neumann_tol, preconditioner)
     else:
-        p, lin = solve_linear(A, b, solver=solver, tol=tol, maxiter=maxiter, krylov=krylov)
+        p, lin = solve_linear(A, b, solver=solver, tol=tol, maxiter=maxiter, krylov=krylov, preconditioner=preconditioner)
     # Identity rows: an iterative solve meets them only to its tolerance; the data are known exactly.
     p[problem.dirichlet_mask] = problem.dirichlet_values
     timings["solve"] = time.perf_counter() - t0
     say(f"solve ({lin['solver']}): {lin['iterations']} iterations, residual {lin['residual']:.2g} in {timings['solve']:.2f} s")
 
     t0 = time.perf_counter()
-    u = (F @ p).reshape(problem.cloud.n, problem.cloud.dim)
-    timings["flux"] = time.perf_counter() - t0 + timings.pop("flux_operator")
+    mobility = problem.mobility_values
+    if F is None:
+        u = flux_values(geometry, mobility, p, flux)
+        flux_matrix: sp.csr_matrix | Callable[[], sp.csr_matrix] = lambda: flux_operator(geometry, mobility, flux)
+    else:
+        u = (F @ p).reshape(problem.cloud.n, problem.cloud.dim)
+        flux_matrix = F
+    matrix: sp.csr_matrix | Callable[[], sp.csr_matrix] = A
+    if unassembled:
+        matrix = lambda: system(problem, L.tocsr(), R, overwrite=True)[0]
+    timings["flux"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
     info.update(lin)
     info["timings"] = timings
-    return Solution(problem=problem, geometry=geometry, pressure=p, flux=u, matrix=A, rhs=b, flux_operator=F, info=info)
+    return Solution(problem=problem, geometry=geometry, pressure=p, flux=u, matrix=matrix, rhs=b, flux_operator=flux_matrix, info=info)
+
+
+def _bordered(A: sp.csr_matrix, c: NDArray[np.float64], vol: NDArray[np.float64]) -> sp.csr_matrix:
+    return sp.bmat([[A, sp.csr_matrix(c[:, None])], [sp.csr_matrix(vol[None, :]), None]], format="csr")
 
 
 def _solve_pure_neumann(
     problem: Problem,
-    A: sp.csr_matrix,
+    A: sp.csr_matrix | SystemOperator,
     b: NDArray[np.float64],
     solver: str,
     tol: float,
     maxiter: int | None,
     krylov: str,
     neumann_tol: float,
+    preconditioner: sp.csr_matrix | None = None,
 ) -> tuple[NDArray[np.float64], dict[str, Any]]:
     cloud = problem.cloud
     c = problem.unknown_mask.astype(np.float64)
     vol = cloud.volumes
-    K = sp.bmat([[A, sp.csr_matrix(c[:, None])], [sp.csr_matrix(vol[None, :]), None]], format="csr")
-    x, lin = solve_linear(K, np.append(b, 0.0), solver=solver, tol=tol, maxiter=maxiter, krylov=krylov)
+    n = cloud.n
+    if sp.issparse(A):
+        K, K_pre = _bordered(A, c, vol), None
+    else:
+
+        def bordered(x: NDArray[np.float64]) -> NDArray[np.float64]:
+            x = np.asarray(x).reshape(-1)
+            return np.append(A.matvec(x[:n]) + c * x[n], vol @ x[:n])
+
+        K = spla.LinearOperator((n + 1, n + 1), matvec=bordered, dtype=np.float64)
+        K_pre = _bordered(preconditioner, c, vol)
+    x, lin = solve_linear(K, np.append(b, 0.0), solver=solver, tol=tol, maxiter=maxiter, krylov=krylov, preconditioner=K_pre)
     p, lam = x[:-1], float(x[-1])
     g = problem.source_values[problem.unknown_mask]
     extent = float(np.mean(cloud.points.max(axis=0) - cloud.points.min(axis=0)))

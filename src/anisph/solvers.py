@@ -12,6 +12,7 @@ Every solve computes ||b - A x|| / ||b|| afterwards; above ``tol`` it raises
 
 from __future__ import annotations
 
+import contextlib
 import time
 from typing import Any
 
@@ -53,16 +54,20 @@ KRYLOV = ("gmres", "bicgstab")
 
 
 def solve_linear(
-    A: sp.spmatrix,
+    A: sp.spmatrix | spla.LinearOperator,
     b: NDArray[np.float64],
     solver: str = "auto",
     tol: float = 1e-10,
     maxiter: int | None = None,
     krylov: str = "gmres",
+    preconditioner: sp.spmatrix | None = None,
 ) -> tuple[NDArray[np.float64], dict[str, Any]]:
     """Solve A x = b; returns (x, info) with info: solver, iterations, residual, residuals, setup/solve time.
 
-    Raises SolverError when the true relative residual ||b - A x|| / ||b|| exceeds ``tol``.
+    ``preconditioner`` is the sparse matrix the AMG hierarchy is built on (default: A itself); a
+    LinearOperator ``A`` (a matrix-free system, :mod:`anisph.matrix_free`) needs one and is solved
+    with "amg" ("auto" means "amg" then). Raises SolverError when the true relative residual
+    ||b - A x|| / ||b|| exceeds ``tol``.
     """
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
@@ -73,9 +78,21 @@ def solve_linear(
         raise ValueError(f"tol must lie in (0, 1), got {tol}")
     if maxiter is not None and (not isinstance(maxiter, (int, np.integer)) or maxiter < 1):
         raise ValueError(f"maxiter must be a positive integer, got {maxiter!r}")
-    A = sp.csr_matrix(A)
-    if solver == "auto":
-        solver = "direct" if A.nnz <= DIRECT_MAX_NNZ else "amg"
+    if sp.issparse(A):
+        A = sp.csr_matrix(A)
+        if solver == "auto":
+            solver = "direct" if A.nnz <= DIRECT_MAX_NNZ else "amg"
+    elif isinstance(A, spla.LinearOperator):
+        if solver == "direct":
+            raise ValueError("solver='direct' needs an assembled matrix A, got a LinearOperator")
+        if preconditioner is None:
+            raise ValueError("a LinearOperator A needs preconditioner= (the sparse matrix AMG is built on)")
+        solver = "amg"
+    else:
+        raise TypeError(f"A must be a sparse matrix or a LinearOperator, got {type(A).__name__}")
+    if preconditioner is not None and not (sp.issparse(preconditioner) and preconditioner.shape == A.shape):
+        raise ValueError(f"preconditioner must be a sparse matrix of shape {A.shape}, got {type(preconditioner).__name__} "
+                         f"of shape {getattr(preconditioner, 'shape', None)}")
     bnorm = float(np.linalg.norm(b))
     if bnorm == 0.0:
         return np.zeros_like(b), {"solver": solver, "iterations": 0, "residual": 0.0, "residuals": [0.0],
@@ -83,7 +100,7 @@ def solve_linear(
     if solver == "direct":
         x, info = _direct(A, b)
     else:
-        x, info = _amg(A, b, tol, maxiter, krylov)
+        x, info = _amg(A, b, tol, maxiter, krylov, A if preconditioner is None else preconditioner)
     residual = float(np.linalg.norm(b - A @ x)) / bnorm if np.isfinite(x).all() else float("inf")
     info["residual"] = residual
     if not residual <= tol:
@@ -152,13 +169,18 @@ def _direct(A: sp.csr_matrix, b: NDArray[np.float64]) -> tuple[NDArray[np.float6
 
 
 def _amg(
-    A: sp.csr_matrix, b: NDArray[np.float64], tol: float, maxiter: int | None, krylov: str
+    A: sp.csr_matrix | spla.LinearOperator,
+    b: NDArray[np.float64],
+    tol: float,
+    maxiter: int | None,
+    krylov: str,
+    base: sp.spmatrix,
 ) -> tuple[NDArray[np.float64], dict[str, Any]]:
     import pyamg
 
     t0 = time.perf_counter()
     ml = pyamg.smoothed_aggregation_solver(
-        filtered_matrix(A, FILTER_THETA),
+        filtered_matrix(base, FILTER_THETA),
         symmetry="nonsymmetric",
         strength=AMG_STRENGTH,
         smooth=("jacobi", {"weighting": "local"}),
@@ -166,22 +188,12 @@ def _amg(
         max_coarse=1000,
     )
     t1 = time.perf_counter()
-    bnorm = float(np.linalg.norm(b))
     history: list[float] = []
     maxit = 500 if maxiter is None else int(maxiter)
     M = ml.aspreconditioner(cycle=AMG_CYCLE)
-    # Krylov's own stopping test uses the preconditioned (GMRES) or recursive (BiCGSTAB) residual;
-    # iterate a little past tol and let the true-residual check decide.
-    if krylov == "gmres":
-        restart = min(50, maxit)
-        x, _ = spla.gmres(A, b, M=M, rtol=0.1 * tol, atol=0.0, restart=restart, maxiter=-(-maxit // restart),
-                          callback=history.append, callback_type="pr_norm")
-    else:
-
-        def record(xk: NDArray[np.float64]) -> None:
-            history.append(float(np.linalg.norm(b - A @ xk)) / bnorm)
-
-        x, _ = spla.bicgstab(A, b, M=M, rtol=0.1 * tol, atol=0.0, maxiter=maxit, callback=record)
+    threads = contextlib.nullcontext() if sp.issparse(A) else compiled.exclusive_threads()
+    with threads:
+        x = _krylov(A, b, M, tol, maxit, krylov, history)
     t2 = time.perf_counter()
     return x, {
         "solver": f"amg-{krylov}",
@@ -193,3 +205,28 @@ def _amg(
         "cycle": AMG_CYCLE,
         "operator_complexity": float(ml.operator_complexity()),
     }
+
+
+def _krylov(
+    A: sp.csr_matrix | spla.LinearOperator,
+    b: NDArray[np.float64],
+    M: spla.LinearOperator,
+    tol: float,
+    maxit: int,
+    krylov: str,
+    history: list[float],
+) -> NDArray[np.float64]:
+    # Krylov's own stopping test uses the preconditioned (GMRES) or recursive (BiCGSTAB) residual;
+    # iterate a little past tol and let the true-residual check decide.
+    if krylov == "gmres":
+        restart = min(50, maxit)
+        x, _ = spla.gmres(A, b, M=M, rtol=0.1 * tol, atol=0.0, restart=restart, maxiter=-(-maxit // restart),
+                          callback=history.append, callback_type="pr_norm")
+        return x
+    bnorm = float(np.linalg.norm(b))
+
+    def record(xk: NDArray[np.float64]) -> None:
+        history.append(float(np.linalg.norm(b - A @ xk)) / bnorm)
+
+    x, _ = spla.bicgstab(A, b, M=M, rtol=0.1 * tol, atol=0.0, maxiter=maxit, callback=record)
+    return x

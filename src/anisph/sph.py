@@ -33,6 +33,9 @@ GRADIENTS = ("sph", "quadratic")
 """Gradient reconstructions: the corrected SPH gradient (exact for linear p) and the local
 least-squares fit of gradient and Hessian together (exact for quadratic p)."""
 
+GRADIENT_WEIGHTS = {"sph": "sph_gradient_weights", "quadratic": "least_squares_gradient_weights"}
+"""The cached :class:`Geometry` attribute holding the pair weights of each gradient method."""
+
 
 def _check_eta(eta: float) -> float:
     eta = float(eta)
@@ -284,10 +287,8 @@ class Geometry:
 
     def gradient_weights_for(self, method: str) -> NDArray[np.float64]:
         """Pair weights (P, d) of the gradient reconstruction ``method`` ("sph" or "quadratic")."""
-        if method == "sph":
-            return self.sph_gradient_weights
-        if method == "quadratic":
-            return self.least_squares_gradient_weights
+        if method in GRADIENT_WEIGHTS:
+            return getattr(self, GRADIENT_WEIGHTS[method])
         raise ValueError(f"gradient must be one of {', '.join(GRADIENTS)}, got {method!r}")
 
     @property

@@ -4,8 +4,9 @@
     (L^S p)_I = kappa_I [ sum_J V_J c_IJ F_IJ (p_J - p_I) - 2 m_I N_I . <grad p>_I ]   (Schwaiger, harmonic c_IJ),
     (L^D p)_I = sum_J V_J (M^D_J <grad p>_J - M^D_I <grad p>_I) . g~_IJ,   L^D = D blockdiag(M^D) G.
 
-L^D reaches neighbours of neighbours (4h) and is assembled with one sparse product; for an
-isotropic field (M^D = 0) it is skipped. L^S must stay: the two-step operator alone annihilates the
+L^D reaches neighbours of neighbours (4h) and is assembled with one sparse product, or applied
+without a matrix (:func:`operator`, :mod:`anisph.matrix_free`); for an isotropic field (M^D = 0)
+it is skipped. L^S must stay: the two-step operator alone annihilates the
 lattice checkerboard mode (odd-even decoupling, see :mod:`anisph.operators.two_step`), the
 kernel-sum spherical part damps it. The N-term of L^S and the many small entries of L^D carry both
 signs: -L is not an M-matrix.
@@ -18,10 +19,33 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from ..matrix_free import TwoStepOperator
 from ..sph import Geometry
 from ..tensors import TensorField
 from .schwaiger import spherical_coefficients, spherical_operator
-from .two_step import two_step_matrix
+
+
+def operator(
+    geometry: Geometry,
+    mobility: TensorField,
+    info: dict[str, Any] | None = None,
+    mean: str = "harmonic",
+    normalised_only: bool = False,
+) -> TwoStepOperator | sp.csr_matrix:
+    """Lukyanov-Vuik operator unassembled: L = L^S(m) + D blockdiag(M - m I) G as a :class:`TwoStepOperator`.
+
+    For an isotropic field (no deviatoric part) L = L^S is returned as its CSR matrix (2h
+    stencil). Parameters as :func:`assemble`; ``info`` gets the same keys but ``nnz``.
+    """
+    points = geometry.cloud.points
+    m, deviatoric = mobility.split(points)
+    has_deviatoric = not mobility.is_isotropic and bool(np.any(deviatoric))
+    if info is not None:
+        info.update(scheme="lukyanov-vuik", mean=mean, normalised_only=bool(normalised_only), deviatoric=has_deviatoric)
+    if not has_deviatoric:
+        return spherical_operator(geometry, m, mean=mean, normalised_only=normalised_only)
+    spherical = spherical_coefficients(geometry, m, mean=mean, normalised_only=normalised_only)
+    return TwoStepOperator(geometry, deviatoric[0] if mobility.is_constant else deviatoric, plus=spherical)
 
 
 def assemble(
@@ -51,20 +75,8 @@ def assemble(
     -------
     scipy.sparse.csr_matrix, (N, N)
     """
-    points = geometry.cloud.points
-    m, deviatoric = mobility.split(points)
-    has_deviatoric = not mobility.is_isotropic and bool(np.any(deviatoric))
-    if has_deviatoric:
-        spherical = spherical_coefficients(geometry, m, mean=mean, normalised_only=normalised_only)
-        matrix = two_step_matrix(geometry, deviatoric[0] if mobility.is_constant else deviatoric, plus=spherical)
-    else:
-        matrix = spherical_operator(geometry, m, mean=mean, normalised_only=normalised_only)
+    L = operator(geometry, mobility, info=info, mean=mean, normalised_only=normalised_only)
+    matrix = L.tocsr() if isinstance(L, TwoStepOperator) else L
     if info is not None:
-        info.update(
-            scheme="lukyanov-vuik",
-            mean=mean,
-            normalised_only=bool(normalised_only),
-            deviatoric=has_deviatoric,
-            nnz=matrix.nnz,
-        )
+        info["nnz"] = matrix.nnz
     return matrix
