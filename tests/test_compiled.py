@@ -10,6 +10,8 @@ import anisph
 from anisph import compiled
 from anisph.cloud import jitter, lattice
 from anisph.neighbours import neighbour_pairs
+from anisph.operators import lukyanov_vuik
+from anisph.operators.schwaiger import spherical_coefficients
 from anisph.sph import Geometry
 from anisph.tensors import TensorField
 
@@ -75,11 +77,83 @@ def test_least_squares_weights_match(cloud, numpy_path) -> None:
     np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-12 * scale)
 
 
+@pytest.mark.parametrize("k", [2, 5, 9])
+def test_symmetric_inverse_matches_lapack(k: int) -> None:
+    rng = np.random.default_rng(k)
+    b = rng.standard_normal((200, k, k))
+    # Condition numbers from 1 to ~1e8.
+    a = b @ b.transpose(0, 2, 1) + np.logspace(-6, 1, 200)[:, None, None] * np.eye(k)
+    inv, ratio = compiled.symmetric_inverse(a)
+    lam = np.linalg.eigvalsh(a)
+    np.testing.assert_allclose(ratio, lam[:, 0] / lam[:, -1], rtol=1e-8, atol=0)
+    want = np.linalg.inv(a)
+    scale = np.abs(want).max(axis=(1, 2))[:, None, None]
+    assert np.all(np.abs(inv - want) <= 1e-7 * scale)
+    np.testing.assert_allclose(inv @ a, np.broadcast_to(np.eye(k), a.shape), atol=1e-6)
+    singular = np.zeros((2, k, k))
+    singular[0, 0, 0] = 1.0  # rank one
+    _, ratio = compiled.symmetric_inverse(singular)
+    np.testing.assert_array_equal(ratio, [0.0, 0.0])
+
+
 def test_least_squares_degenerate_still_refused() -> None:
     # A single line of particles in 2D: no quadratic fit in the normal direction.
     cloud = anisph.ParticleCloud(np.column_stack([np.linspace(0, 1, 20), np.zeros(20)]), spacing=1 / 19)
     with pytest.raises(ValueError, match="too few or degenerate neighbours"):
         Geometry(cloud, eta=2.0).least_squares_gradient_weights
+
+
+@pytest.mark.parametrize("cloud", CLOUDS, ids=IDS)
+@pytest.mark.parametrize("kernel", ["cubic", "wendland"])
+def test_fused_pair_kernels_match(cloud, kernel: str, numpy_path) -> None:
+    # Moments, both gradient weights and the spherical coefficients evaluate W and F pair by pair.
+    m = 1.0 + 0.5 * np.sin(4.0 * cloud.points[:, 0])
+    names = ("gamma", "first_moment", "sph_gradient_weights", "least_squares_gradient_weights")
+
+    def values():
+        geo = Geometry(cloud, eta=2.0, kernel=kernel, gradient="quadratic")
+        out = {name: getattr(geo, name) for name in names}
+        for mean in ("harmonic", "arithmetic"):
+            for only in (False, True):
+                out[f"s-{mean}-{only}"] = spherical_coefficients(geo, m, mean=mean, normalised_only=only)
+        return geo, out
+
+    geo, fast = values()
+    assert geo.fused_kernel() is not None
+    with numpy_path:
+        ref_geo, ref = values()
+        assert ref_geo.fused_kernel() is None
+    for name, want in ref.items():
+        np.testing.assert_allclose(fast[name], want, rtol=0, atol=1e-12 * np.abs(want).max(), err_msg=name)
+
+
+def test_fused_path_never_lays_out_offsets() -> None:
+    cloud = CLOUDS[0]
+    geo = Geometry(cloud, eta=2.0, gradient="quadratic")
+    L = lukyanov_vuik.operator(geo, TensorField.constant([[1.5, 0.5], [0.5, 1.5]]))
+    L.compact()
+    L @ np.ones(cloud.n)
+    # Offsets, distances and row indices are 28 bytes per pair: the compiled LV path recomputes them.
+    assert not {"x", "r", "i"} & set(vars(geo.pairs))
+    assert geo.pairs.x.shape == (len(geo.pairs), 2)  # still there on request
+
+
+def test_other_kernels_take_the_numpy_path(numpy_path) -> None:
+    class Bump(anisph.kernels.CubicSpline):
+        name = "cubic"  # same name, other class: must not be mistaken for the built-in one
+
+        def _shape(self, z):
+            return super()._shape(z) * (1.0 + 0.1 * z)
+
+    cloud = CLOUDS[0]
+    geo = Geometry(cloud, eta=2.0, kernel=Bump(2))
+    assert geo.fused_kernel() is None
+    fast = geo.least_squares_gradient_weights
+    with numpy_path:
+        ref = Geometry(cloud, eta=2.0, kernel=Bump(2)).least_squares_gradient_weights
+    np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+    plain = Geometry(cloud, eta=2.0).least_squares_gradient_weights
+    assert np.abs(fast - plain).max() > 1e-6 * np.abs(plain).max()
 
 
 def tensor_fields(dim: int):

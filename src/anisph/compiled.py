@@ -95,45 +95,104 @@ def two_step_product(
     return out_indptr, out_indices, out_data
 
 
+KERNEL_CODES = {"cubic": 0, "wendland": 1}
+"""The kernels of :mod:`anisph.kernels` that the pair kernels below evaluate themselves (by name)."""
+
+
+def pair_moments(
+    indptr: NDArray[np.int64], j: NDArray[np.integer], points: NDArray[np.float64], volumes: NDArray[np.float64],
+    h: float, kernel: tuple[int, float, float],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Gamma_I = sum_J V_J F_IJ x_IJ (x) x_IJ (N, d, d) and N_I = sum_J V_J F_IJ x_IJ (N, d), x and F evaluated per pair.
+
+    ``kernel`` is (code of :data:`KERNEL_CODES`, sigma / h^d, -sigma / h^(d + 2)) (see
+    :meth:`anisph.sph.Geometry.fused_kernel`).
+    """
+    code, _, sf = kernel
+    return _moments(indptr, j, np.ascontiguousarray(points), volumes, float(h), code, sf)
+
+
 def least_squares_normal(
-    indptr: NDArray[np.int64], x: NDArray[np.float64], h: float, omega: NDArray[np.float64]
+    indptr: NDArray[np.int64], j: NDArray[np.integer], points: NDArray[np.float64], volumes: NDArray[np.float64],
+    h: float, kernel: tuple[int, float, float],
 ) -> NDArray[np.float64]:
-    """A_I = sum_J omega_IJ phi_IJ phi_IJ^T, phi = (s, s_a s_b for a <= b), s = x_IJ / h, (N, k, k); x is (P, d), k = d (d + 3) / 2."""
-    d = x.shape[1]
-    return _normal(indptr, x, float(h), omega, d * (d + 3) // 2)
+    """A_I = sum_J V_J W_IJ phi_IJ phi_IJ^T, phi = (s, s_a s_b for a <= b), s = x_IJ / h, (N, k, k), k = d (d + 3) / 2."""
+    code, sw, _ = kernel
+    d = points.shape[1]
+    return _normal(indptr, j, np.ascontiguousarray(points), volumes, float(h), code, sw, d * (d + 3) // 2)
 
 
-def least_squares_weights(
-    indptr: NDArray[np.int64], x: NDArray[np.float64], h: float, scale: NDArray[np.float64], inverse: NDArray[np.float64]
+def symmetric_inverse(matrices: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Inverses and lambda_min / lambda_max of a stack of symmetric (k, k) matrices, (N, k, k) and (N,).
+
+    Cyclic Jacobi rotations to full accuracy, A^{-1} = V diag(1 / lambda) V^T; the ratio is 0 where
+    lambda_max <= 0, and the inverse is then meaningless (the caller refuses such matrices, as it
+    does on the numpy path with ``eigvalsh`` and ``inv``).
+    """
+    return _symmetric_inverse(np.ascontiguousarray(matrices, dtype=np.float64))
+
+
+def gradient_weights(
+    indptr: NDArray[np.int64], j: NDArray[np.integer], points: NDArray[np.float64], volumes: NDArray[np.float64],
+    h: float, kernel: tuple[int, float, float], method: str, inverse: NDArray[np.float64],
 ) -> NDArray[np.float64]:
-    """w_IJa = scale_IJ sum_m (A_I^{-1})_am phi_IJm, (P, d), for the inverses A_I^{-1} (N, k, k)."""
-    return _weights(indptr, x, float(h), scale, np.ascontiguousarray(inverse))
+    """Gradient weights w_IJ (P, d): "sph" V_J F_IJ C_I^{-T} x_IJ (``inverse`` C_I^{-1}, (N, d, d));
+    "quadratic" V_J W_IJ / h (A_I^{-1} phi_IJ)[:d] (``inverse`` A_I^{-1}, (N, k, k))."""
+    code, sw, sf = kernel
+    inv = np.ascontiguousarray(inverse)
+    pts = np.ascontiguousarray(points)
+    if method == "sph":
+        return _sph_weights(indptr, j, pts, volumes, float(h), code, sf, inv)
+    return _lsq_weights(indptr, j, pts, volumes, float(h), code, sw, inv)
+
+
+def spherical_pairs(
+    indptr: NDArray[np.int64], j: NDArray[np.integer], points: NDArray[np.float64], volumes: NDArray[np.float64],
+    h: float, kernel: tuple[int, float, float], m: NDArray[np.float64], harmonic: bool,
+    kappa: NDArray[np.float64], moment: NDArray[np.float64], weights: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """a_IJ = kappa_I (V_J c_IJ F_IJ - moment_I . w_IJ), (P,): c_IJ = 4 m_I m_J / (m_I + m_J) (harmonic) or m_I + m_J.
+
+    Empty ``moment`` and ``weights`` (shape (0, d)) drop the moment term.
+    """
+    code, _, sf = kernel
+    return _spherical(indptr, j, np.ascontiguousarray(points), volumes, float(h), code, sf, m, harmonic, kappa,
+                      np.ascontiguousarray(moment), weights)
 
 
 def symmetric_pairs(
     half: NDArray[np.integer], points: NDArray[np.float64], radius: float, index_dtype: type
-) -> tuple[NDArray[np.integer], NDArray[np.integer], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+) -> tuple[NDArray[np.integer], NDArray[np.int64], tuple[int, int] | None]:
     """Both orientations of the unordered pairs ``half`` with r < radius, grouped by row.
 
-    Returns ``(i, j, indptr, xt, r)`` with xt = (r_J - r_I) as (d, P); within a row, the pairs
-    with I first in ``half`` come first, in their order, then those with I second (the order of
-    the numpy path).
+    Returns ``(j, indptr, coincident)``: within a row, the pairs with I first in ``half`` come
+    first, in their order, then those with I second (the order of the numpy path); ``coincident``
+    is the first pair of ``half`` at distance 0, or None. Offsets and distances are not stored
+    (:func:`pair_offsets` computes them on demand).
     """
     pts = np.ascontiguousarray(points)
     n = len(pts)
-    keep, first = _pair_counts(half, pts, float(radius), n)
+    keep, first, zero = _pair_counts(half, pts, float(radius), n)
     counts = first[0] + first[1]
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(counts, out=indptr[1:])
-    npairs = int(indptr[-1])
-    j = np.empty(npairs, dtype=index_dtype)
-    xt = np.empty((pts.shape[1], npairs))
-    r = np.empty(npairs)
+    j = np.empty(int(indptr[-1]), dtype=index_dtype)
     # Side 0 (I first in the pair) fills the start of each row, side 1 the rest: two threads.
     starts = np.stack([indptr[:-1], indptr[:-1] + first[0]])
-    _pair_fill(half, keep, pts, starts, j, xt, r)
-    i = np.repeat(np.arange(n, dtype=index_dtype), counts)
-    return i, j, indptr, xt, r
+    _pair_fill(half, keep, starts, j)
+    coincident = None if zero < 0 else (int(half[zero, 0]), int(half[zero, 1]))
+    return j, indptr, coincident
+
+
+def pair_offsets(
+    indptr: NDArray[np.int64], j: NDArray[np.integer], points: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """xt = (r_J - r_I) as (d, P) and r = |r_J - r_I| (P,) for the pairs grouped by row."""
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    xt = np.empty((pts.shape[1], len(j)))
+    r = np.empty(len(j))
+    _offsets_fill(indptr, j, pts, xt, r)
+    return xt, r
 
 
 def gradient_csr(
@@ -185,24 +244,31 @@ def two_step_apply(
     tensors: NDArray[np.float64],
     s_pairs: NDArray[np.float64],
     p: NDArray[np.float64],
+    work: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     """(S + D blockdiag(T) G) p on the pair list, (N,): two passes, no matrix.
 
     g_I = sum_J w_IJ (p_J - p_I), q_I = T_I g_I, then y_I = sum_K w_IK . (q_K - q_I) +
     sum_J s_IJ (p_J - p_I); the arguments are those of :func:`two_step_product` (``s_pairs``
-    may be empty for S = 0).
+    may be empty for S = 0). ``work`` (N, d) holds q if given: a product inside a Krylov loop
+    then allocates only its result (fresh pages cost more than the pass itself here).
     """
     x = np.ascontiguousarray(p, dtype=np.float64)
     t = np.ascontiguousarray(tensors, dtype=np.float64)
-    q = _tensor_gradient(indptr, j, weights, t, x)
-    return _divergence_plus(indptr, j, weights, q, s_pairs, x)
+    q = np.empty((len(x), weights.shape[1])) if work is None else work
+    _tensor_gradient(indptr, j, weights, t, x, q)
+    out = np.empty(len(x))
+    _divergence_plus(indptr, j, weights, q, s_pairs, x, out)
+    return out
 
 
 def tensor_gradient(
     indptr: NDArray[np.int64], j: NDArray[np.integer], weights: NDArray[np.float64], tensors: NDArray[np.float64], p: NDArray[np.float64]
 ) -> NDArray[np.float64]:
     """T_I sum_J w_IJ (p_J - p_I), (N, d), for tensors (N, d, d) or (1, d, d): the gradient (T = I) or the flux (T = -M) of p."""
-    return _tensor_gradient(indptr, j, weights, np.ascontiguousarray(tensors, dtype=np.float64), np.ascontiguousarray(p, dtype=np.float64))
+    out = np.empty((len(indptr) - 1, weights.shape[1]))
+    _tensor_gradient(indptr, j, weights, np.ascontiguousarray(tensors, dtype=np.float64), np.ascontiguousarray(p, dtype=np.float64), out)
+    return out
 
 
 def two_step_compact(
@@ -238,6 +304,7 @@ if numba is not None:
         keep = np.empty(len(half), dtype=np.bool_)
         counts = np.zeros((2, n), dtype=np.int64)
         dim = pts.shape[1]
+        zero = -1
         for p in range(len(half)):
             a = half[p, 0]
             b = half[p, 1]
@@ -245,29 +312,34 @@ if numba is not None:
             for k in range(dim):
                 dx = pts[b, k] - pts[a, k]
                 r2 += dx * dx
+            if r2 == 0.0 and zero < 0:
+                zero = p
             # query_pairs keeps r <= radius; the kernels need the strict r < 2h.
             keep[p] = np.sqrt(r2) < radius
             if keep[p]:
                 counts[0, a] += 1
                 counts[1, b] += 1
-        return keep, counts
+        return keep, counts, zero
 
     @_jit
-    def _pair_fill(half, keep, pts, starts, j, xt, r):  # pragma: no cover - compiled
-        dim = pts.shape[1]
+    def _pair_fill(half, keep, starts, j):  # pragma: no cover - compiled
         for side in numba.prange(2):
             fill = starts[side].copy()
             for p in range(len(half)):
-                if not keep[p]:
-                    continue
-                a = half[p, side]
-                b = half[p, 1 - side]
-                e = fill[a]
-                fill[a] += 1
-                j[e] = b
+                if keep[p]:
+                    a = half[p, side]
+                    j[fill[a]] = half[p, 1 - side]
+                    fill[a] += 1
+
+    @_jit
+    def _offsets_fill(indptr, j, pts, xt, r):  # pragma: no cover - compiled
+        dim = pts.shape[1]
+        for i in numba.prange(len(indptr) - 1):
+            for e in range(indptr[i], indptr[i + 1]):
+                b = j[e]
                 r2 = 0.0
                 for k in range(dim):
-                    dx = pts[b, k] - pts[a, k]
+                    dx = pts[b, k] - pts[i, k]
                     xt[k, e] = dx
                     r2 += dx * dx
                 r[e] = np.sqrt(r2)
@@ -416,11 +488,10 @@ if numba is not None:
 
 
     @_jit
-    def _tensor_gradient(indptr, j, w, t, p):  # pragma: no cover - compiled
+    def _tensor_gradient(indptr, j, w, t, p, out):  # pragma: no cover - compiled
         n = len(indptr) - 1
         dim = w.shape[1]
         constant = t.shape[0] == 1
-        out = np.empty((n, dim))
         for i in numba.prange(n):
             g = np.zeros(dim)
             pi = p[i]
@@ -434,14 +505,12 @@ if numba is not None:
                 for b in range(dim):
                     acc += t[ti, a, b] * g[b]
                 out[i, a] = acc
-        return out
 
     @_jit
-    def _divergence_plus(indptr, j, w, v, s_pairs, p):  # pragma: no cover - compiled
+    def _divergence_plus(indptr, j, w, v, s_pairs, p, out):  # pragma: no cover - compiled
         n = len(indptr) - 1
         dim = w.shape[1]
         with_s = len(s_pairs) > 0
-        out = np.empty(n)
         for i in numba.prange(n):
             acc = 0.0
             pi = p[i]
@@ -452,7 +521,6 @@ if numba is not None:
                 if with_s:
                     acc += s_pairs[q] * (p[k] - pi)
             out[i] = acc
-        return out
 
     @_jit
     def _compact_fill(indptr, j, w, w_diag, t, s_pairs, s_diag, bounds, out_indptr, out_indices, out_data):  # pragma: no cover - compiled
@@ -476,7 +544,6 @@ if numba is not None:
                 pos[i] = diag
                 out_indices[diag] = i
                 out_data[diag] = s_diag[i]
-                lumped = 0.0
                 for q in range(indptr[i], indptr[i + 1] + 1):
                     if q < indptr[i + 1]:
                         k = j[q]
@@ -500,11 +567,9 @@ if numba is not None:
                             col = k
                             v = _dot(u, w_diag, k, dim)
                         e = pos[col]
-                        if e >= start:
-                            out_data[e] += v
-                        else:
-                            lumped += v
-                out_data[diag] += lumped
+                        # Outside the pattern (a position of an earlier row) means the diagonal:
+                        # a select, not a branch (about half of the entries fall outside).
+                        out_data[e if e >= start else diag] += v
 
     @numba.njit(cache=True, inline="always")
     def _dot(v, b, r, dim):  # pragma: no cover - compiled
@@ -514,18 +579,133 @@ if numba is not None:
             return v[0] * b[r, 0] + v[1] * b[r, 1] + v[2] * b[r, 2]
         return v[0] * b[r, 0]
 
+
     @_jit
-    def _normal(indptr, x, h, omega, k):  # pragma: no cover - compiled
-        n = len(indptr) - 1
-        dim = x.shape[1]
+    def _symmetric_inverse(mats):  # pragma: no cover - compiled
+        n, k = mats.shape[0], mats.shape[1]
+        inv = np.empty_like(mats)
+        ratio = np.empty(n)
+        for i in numba.prange(n):
+            a = mats[i].copy()
+            v = np.eye(k)
+            scale = 0.0
+            for p in range(k):
+                for q in range(k):
+                    scale += a[p, q] * a[p, q]
+            for _ in range(100):
+                off = 0.0
+                for p in range(k):
+                    for q in range(p + 1, k):
+                        off += a[p, q] * a[p, q]
+                if off <= 1e-34 * scale:
+                    break
+                for p in range(k - 1):
+                    for q in range(p + 1, k):
+                        apq = a[p, q]
+                        if apq == 0.0:
+                            continue
+                        theta = (a[q, q] - a[p, p]) / (2.0 * apq)
+                        t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                        if theta < 0.0:
+                            t = -t
+                        c = 1.0 / np.sqrt(t * t + 1.0)
+                        s = t * c
+                        for r in range(k):
+                            arp = a[r, p]
+                            arq = a[r, q]
+                            a[r, p] = c * arp - s * arq
+                            a[r, q] = s * arp + c * arq
+                        for r in range(k):
+                            apr = a[p, r]
+                            aqr = a[q, r]
+                            a[p, r] = c * apr - s * aqr
+                            a[q, r] = s * apr + c * aqr
+                        for r in range(k):
+                            vrp = v[r, p]
+                            vrq = v[r, q]
+                            v[r, p] = c * vrp - s * vrq
+                            v[r, q] = s * vrp + c * vrq
+            top = a[0, 0]
+            low = a[0, 0]
+            for p in range(1, k):
+                top = max(top, a[p, p])
+                low = min(low, a[p, p])
+            ratio[i] = low / top if top > 0.0 else 0.0
+            for p in range(k):
+                for q in range(p, k):
+                    acc = 0.0
+                    for r in range(k):
+                        acc += v[p, r] * v[q, r] / a[r, r]
+                    inv[i, p, q] = acc
+                    inv[i, q, p] = acc
+        return inv, ratio
+
+    @numba.njit(cache=True, inline="always")
+    def _shape(z, code, dim):  # pragma: no cover - compiled
+        """(f(z), f'(z) / z) of the kernel ``code``: the formulas of anisph.kernels."""
+        if code == 0:
+            outer = max(2.0 - z, 0.0)
+            inner = max(1.0 - z, 0.0)
+            f = 0.25 * outer * outer * outer - inner * inner * inner
+            dfz = -3.0 + 2.25 * z if z < 1.0 else -0.75 * outer * outer / z
+            return f, dfz
+        q = max(1.0 - 0.5 * z, 0.0)
+        if dim == 1:
+            return q * q * q * (1.5 * z + 1.0), -3.0 * q * q
+        return q * q * q * q * (2.0 * z + 1.0), -5.0 * q * q * q
+
+    @numba.njit(cache=True, inline="always")
+    def _offset(pts, i, b, x):  # pragma: no cover - compiled
+        r2 = 0.0
+        for k in range(pts.shape[1]):
+            x[k] = pts[b, k] - pts[i, k]
+            r2 += x[k] * x[k]
+        return np.sqrt(r2)
+
+    @numba.njit(cache=True, inline="always")
+    def _monomials(x, h, phi, dim):  # pragma: no cover - compiled
+        for a in range(dim):
+            phi[a] = x[a] / h
+        m = dim
+        for a in range(dim):
+            for b in range(a, dim):
+                phi[m] = phi[a] * phi[b]
+                m += 1
+
+    @_jit
+    def _moments(indptr, j, pts, vol, h, code, sf):  # pragma: no cover - compiled
+        n, dim = pts.shape
+        gamma = np.zeros((n, dim, dim))
+        first = np.zeros((n, dim))
+        for i in numba.prange(n):
+            x = np.empty(dim)
+            for e in range(indptr[i], indptr[i + 1]):
+                b = j[e]
+                r = _offset(pts, i, b, x)
+                vf = vol[b] * (sf * _shape(r / h, code, dim)[1])
+                for a in range(dim):
+                    first[i, a] += vf * x[a]
+                    for c in range(a, dim):
+                        gamma[i, a, c] += vf * x[a] * x[c]
+            for a in range(dim):
+                for c in range(a):
+                    gamma[i, a, c] = gamma[i, c, a]
+        return gamma, first
+
+    @_jit
+    def _normal(indptr, j, pts, vol, h, code, sw, k):  # pragma: no cover - compiled
+        n, dim = pts.shape
         out = np.zeros((n, k, k))
         for i in numba.prange(n):
+            x = np.empty(dim)
             phi = np.empty(k)
-            for p in range(indptr[i], indptr[i + 1]):
-                _monomials(x, p, h, phi, dim)
-                w = omega[p]
+            for e in range(indptr[i], indptr[i + 1]):
+                b = j[e]
+                r = _offset(pts, i, b, x)
+                omega = vol[b] * (sw * _shape(r / h, code, dim)[0])
+                _monomials(x, h, phi, dim)
                 for m in range(k):
-                    wm = w * phi[m]
+                    wm = omega * phi[m]
                     for q in range(m, k):
                         out[i, m, q] += wm * phi[q]
             for m in range(k):
@@ -534,28 +714,58 @@ if numba is not None:
         return out
 
     @_jit
-    def _weights(indptr, x, h, scale, inverse):  # pragma: no cover - compiled
-        n = len(indptr) - 1
-        dim = x.shape[1]
+    def _lsq_weights(indptr, j, pts, vol, h, code, sw, inverse):  # pragma: no cover - compiled
+        n, dim = pts.shape
         k = inverse.shape[1]
-        out = np.empty((len(x), dim))
+        out = np.empty((len(j), dim))
         for i in numba.prange(n):
+            x = np.empty(dim)
             phi = np.empty(k)
-            for p in range(indptr[i], indptr[i + 1]):
-                _monomials(x, p, h, phi, dim)
+            for e in range(indptr[i], indptr[i + 1]):
+                b = j[e]
+                r = _offset(pts, i, b, x)
+                scale = vol[b] * (sw * _shape(r / h, code, dim)[0]) / h
+                _monomials(x, h, phi, dim)
                 for a in range(dim):
                     v = 0.0
                     for m in range(k):
                         v += inverse[i, a, m] * phi[m]
-                    out[p, a] = scale[p] * v
+                    out[e, a] = scale * v
         return out
 
-    @numba.njit(cache=True, inline="always")
-    def _monomials(x, p, h, phi, dim):  # pragma: no cover - compiled
-        for a in range(dim):
-            phi[a] = x[p, a] / h
-        m = dim
-        for a in range(dim):
-            for b in range(a, dim):
-                phi[m] = phi[a] * phi[b]
-                m += 1
+    @_jit
+    def _sph_weights(indptr, j, pts, vol, h, code, sf, cinv):  # pragma: no cover - compiled
+        n, dim = pts.shape
+        out = np.empty((len(j), dim))
+        for i in numba.prange(n):
+            x = np.empty(dim)
+            for e in range(indptr[i], indptr[i + 1]):
+                b = j[e]
+                r = _offset(pts, i, b, x)
+                vf = vol[b] * (sf * _shape(r / h, code, dim)[1])
+                for a in range(dim):
+                    v = 0.0
+                    for c in range(dim):
+                        v += cinv[i, c, a] * x[c]
+                    out[e, a] = v * vf
+        return out
+
+    @_jit
+    def _spherical(indptr, j, pts, vol, h, code, sf, m, harmonic, kappa, moment, w):  # pragma: no cover - compiled
+        n, dim = pts.shape
+        out = np.empty(len(j))
+        with_moment = len(moment) > 0
+        for i in numba.prange(n):
+            x = np.empty(dim)
+            mi = m[i]
+            for e in range(indptr[i], indptr[i + 1]):
+                b = j[e]
+                r = _offset(pts, i, b, x)
+                mj = m[b]
+                c = 4.0 * mi * mj / (mi + mj) if harmonic else mi + mj
+                v = c * (vol[b] * (sf * _shape(r / h, code, dim)[1]))
+                if with_moment:
+                    for a in range(dim):
+                        v -= moment[i, a] * w[e, a]
+                out[e] = v * kappa[i]
+        return out

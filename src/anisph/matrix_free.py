@@ -76,13 +76,20 @@ class TwoStepOperator(spla.LinearOperator):
         geo = self.geometry
         if compiled.enabled():
             pairs = geo.pairs
-            return compiled.two_step_apply(pairs.indptr, pairs.j, geo.gradient_weights, self._stacked(), self._s_pairs(), x)
+            return compiled.two_step_apply(
+                pairs.indptr, pairs.j, geo.gradient_weights, self._stacked(), self._s_pairs(), x, self._work
+            )
         G, D, S = self._matrices
         g = (G @ x).reshape(geo.n, geo.dim)
         t = self._stacked()
         q = np.einsum("nab,nb->na", t, g) if len(t) > 1 else g @ t[0].T
         y = D @ q.ravel()
         return y if S is None else y + S @ x
+
+    @cached_property
+    def _work(self) -> NDArray[np.float64]:
+        # The gradient of the product, kept between products (one less fresh (N, d) array each).
+        return np.empty((self.geometry.n, self.geometry.dim))
 
     @cached_property
     def _matrices(self) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix | None]:

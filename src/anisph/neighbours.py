@@ -7,7 +7,7 @@ matrix, with ``indptr``), ``x[p] = r_J - r_I`` and ``r[p] = |x[p]|`` for pair ``
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -33,7 +33,6 @@ def pair_blocks(npairs: int) -> Iterator[slice]:
         yield slice(start, min(start + BLOCK, npairs))
 
 
-@dataclass(frozen=True, eq=False)
 class Pairs:
     """Ordered neighbour pairs sorted by ``i``.
 
@@ -49,14 +48,37 @@ class Pairs:
         ``|r_J - r_I| < radius``.
     radius : float
         Search radius (2h for the kernels of :mod:`anisph.kernels`).
+    points : (N, d) float64
+        The particles.
+
+    ``i``, ``x`` and ``r`` are computed on first use from ``points`` (unless given): the compiled
+    Lukyanov-Vuik path recomputes offsets pair by pair and never needs them, which saves 28 bytes
+    per pair (1.4 KB per particle in 2D at eta = 2). Every array is read-only.
     """
 
-    i: NDArray[np.integer]
-    j: NDArray[np.integer]
-    indptr: NDArray[np.int64]
-    x: NDArray[np.float64]
-    r: NDArray[np.float64]
-    radius: float
+    def __init__(
+        self,
+        j: NDArray[np.integer],
+        indptr: NDArray[np.int64],
+        points: NDArray[np.float64],
+        radius: float,
+        i: NDArray[np.integer] | None = None,
+        x: NDArray[np.float64] | None = None,
+        r: NDArray[np.float64] | None = None,
+    ) -> None:
+        self.j = j
+        self.indptr = indptr
+        self.points = points
+        self.radius = radius
+        for name, value in (("i", i), ("x", x), ("r", r)):
+            if value is not None:
+                self.__dict__[name] = value
+        for arr in (j, indptr, i, x, r):
+            if arr is not None:
+                arr.flags.writeable = False
+
+    def __repr__(self) -> str:
+        return f"Pairs(n_points={self.n_points}, pairs={len(self)}, radius={self.radius:g})"
 
     @property
     def n_points(self) -> int:
@@ -68,7 +90,46 @@ class Pairs:
         return np.diff(self.indptr)
 
     def __len__(self) -> int:
-        return len(self.i)
+        return len(self.j)
+
+    @cached_property
+    def i(self) -> NDArray[np.integer]:
+        out = np.repeat(np.arange(self.n_points, dtype=self.j.dtype), self.counts)
+        out.flags.writeable = False
+        return out
+
+    @cached_property
+    def x(self) -> NDArray[np.float64]:
+        self._fill_offsets()
+        return self.__dict__["x"]
+
+    @cached_property
+    def r(self) -> NDArray[np.float64]:
+        self._fill_offsets()
+        return self.__dict__["r"]
+
+    def _fill_offsets(self) -> None:
+        xt, r = compiled.pair_offsets(self.indptr, self.j, self.points) if compiled.enabled() else _offsets(self.i, self.j, self.points)
+        xt.flags.writeable = False
+        r.flags.writeable = False
+        self.__dict__["x"], self.__dict__["r"] = xt.T, r
+
+
+def _offsets(i: NDArray[np.integer], j: NDArray[np.integer], pts: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """xt = (r_J - r_I) as (d, P) and r = |r_J - r_I| (P,)."""
+    dim = pts.shape[1]
+    xt = np.empty((dim, len(j)))
+    r = np.empty(len(j))
+    # x column by column (every consumer reads x[:, k]), block by block: block-sized temporaries
+    # are recycled by the allocator, P-sized ones cost fresh pages (more than the arithmetic).
+    coords = [np.ascontiguousarray(pts[:, k]) for k in range(dim)]
+    for blk in pair_blocks(len(j)):
+        jb, ib = j[blk], i[blk]
+        for k, coord in enumerate(coords):
+            np.subtract(coord[jb], coord[ib], out=xt[k, blk])
+        np.einsum("kp,kp->p", xt[:, blk], xt[:, blk], out=r[blk])
+    np.sqrt(r, out=r)
+    return xt, r
 
 
 def _group_by_row(rows: NDArray[np.integer], cols: NDArray[np.integer], n: int) -> tuple[NDArray[np.integer], NDArray[np.integer]]:
@@ -100,18 +161,7 @@ def _symmetric_pairs(
     del rows, cols
     counts = np.diff(indptr)
     i = np.repeat(np.arange(n, dtype=work), counts)
-
-    # x column by column (every consumer reads x[:, k]), block by block: block-sized temporaries
-    # are recycled by the allocator, P-sized ones cost fresh pages (more than the arithmetic).
-    xt = np.empty((dim, npairs))
-    r = np.empty(npairs)
-    coords = [np.ascontiguousarray(pts[:, k]) for k in range(dim)]
-    for blk in pair_blocks(npairs):
-        jb, ib = j[blk], i[blk]
-        for k, coord in enumerate(coords):
-            np.subtract(coord[jb], coord[ib], out=xt[k, blk])
-        np.einsum("kp,kp->p", xt[:, blk], xt[:, blk], out=r[blk])
-    np.sqrt(r, out=r)
+    xt, r = _offsets(i, j, pts)
     # query_pairs keeps r <= radius; the kernels need the strict r < 2h.
     keep = r < radius
     if not keep.all():
@@ -155,17 +205,20 @@ def neighbour_pairs(points: ArrayLike, radius: float) -> Pairs:
     half = cKDTree(pts).query_pairs(radius, output_type="ndarray")
     wide = max(n, 2 * len(half)) >= np.iinfo(INDEX_DTYPE).max
     work = np.int64 if wide else INDEX_DTYPE
-    symmetrise = compiled.symmetric_pairs if compiled.enabled() else _symmetric_pairs
-    i, j, indptr, xt, r = symmetrise(half, pts, radius, work)
-    del half
-    if r.size and r.min() == 0.0:
-        k = int(np.argmin(r))
-        a, b = sorted((int(i[k]), int(j[k])))
-        raise ValueError(f"points: particles {a} and {b} coincide at {pts[a].tolist()}")
     index_dtype = np.int64 if n >= np.iinfo(INDEX_DTYPE).max else INDEX_DTYPE
-    i = i.astype(index_dtype, copy=False)
-    j = j.astype(index_dtype, copy=False)
-    x = xt.T
-    for arr in (i, j, indptr, x, r):
-        arr.flags.writeable = False
-    return Pairs(i=i, j=j, indptr=indptr, x=x, r=r, radius=radius)
+    if compiled.enabled():
+        j, indptr, coincident = compiled.symmetric_pairs(half, pts, radius, work)
+        del half
+        pairs = Pairs(j.astype(index_dtype, copy=False), indptr, pts, radius)
+    else:
+        i, j, indptr, xt, r = _symmetric_pairs(half, pts, radius, work)
+        del half
+        coincident = None
+        if r.size and r.min() == 0.0:
+            k = int(np.argmin(r))
+            coincident = (int(i[k]), int(j[k]))
+        pairs = Pairs(j.astype(index_dtype, copy=False), indptr, pts, radius, i=i.astype(index_dtype, copy=False), x=xt.T, r=r)
+    if coincident is not None:
+        a, b = sorted(coincident)
+        raise ValueError(f"points: particles {a} and {b} coincide at {pts[a].tolist()}")
+    return pairs

@@ -1,9 +1,10 @@
 """Linear solvers for the assembled systems, each followed by a check of the true residual.
 
 - ``"direct"``: SuperLU (scipy.sparse.linalg.splu, COLAMD ordering).
-- ``"amg"``: pyamg smoothed aggregation (symmetry="nonsymmetric"), built on A less its weak
+- ``"amg"``: pyamg smoothed aggregation (restriction P^T, :data:`AMG_SYMMETRY`), built on A less its weak
   off-diagonals (:func:`filtered_matrix`), one W-cycle as the preconditioner of GMRES (default) or
-  BiCGSTAB on A itself — the matrices of the corrected schemes are not symmetric.
+  BiCGSTAB on A itself — the matrices of the corrected schemes are not symmetric. A matrix-free
+  A (a LinearOperator, :mod:`anisph.matrix_free`) comes with the matrix the hierarchy is built on.
 - ``"auto"``: direct while nnz(A) <= :data:`DIRECT_MAX_NNZ`, AMG-Krylov above.
 
 Every solve computes ||b - A x|| / ||b|| afterwards; above ``tol`` it raises
@@ -40,8 +41,19 @@ per row, theta 0.05-0.2) 0.2-0.3 s and 1.2-1.5 s, with 12-23 iterations instead 
 FILTER_BLOCK = 1 << 20
 """Matrix entries per block of :func:`filtered_matrix`."""
 
-AMG_STRENGTH = ("symmetric", {"theta": 0.0})
-"""Strength of connection on the filtered matrix (the filter already removed the weak couplings)."""
+AMG_STRENGTH = None
+"""Strength of connection on the filtered matrix: None, every stored entry is strong (the filter
+already removed the weak couplings; pyamg's "symmetric" test with theta 0 kept the same entries
+at twice the setup cost, mostly copies of the matrix)."""
+
+AMG_SYMMETRY = "symmetric"
+"""The hierarchy's restriction is P^T ("symmetric"): the filtered matrices are close to symmetric
+and it is only the preconditioner (GMRES iterates on A itself). Measured against pyamg's
+"nonsymmetric" (R smoothed with A^T), GMRES to 1e-8, W-cycle, jitter 0.3, 3e4 particles: the same
+iterations within -3..+3 on lukyanov-vuik, full-moment, brookshaw and mfdm (seed N, rotated
+tensor of anisotropy 1e-2, layered case); 1e5 seed lattice / jitter: 15 / 18 both; rotated
+anisotropy 1e-3 (4e4, jitter 0.3): 60 both; setup 1.5-3x cheaper (1e6 seed system: 3.5 s instead
+of 4.8 s)."""
 
 AMG_CYCLE = "W"
 """Multigrid cycle of the preconditioner. The hierarchy on the filtered matrix is thin (operator
@@ -181,12 +193,19 @@ def _amg(
     t0 = time.perf_counter()
     ml = pyamg.smoothed_aggregation_solver(
         filtered_matrix(base, FILTER_THETA),
-        symmetry="nonsymmetric",
+        symmetry=AMG_SYMMETRY,
         strength=AMG_STRENGTH,
         smooth=("jacobi", {"weighting": "local"}),
         improve_candidates=None,
         max_coarse=1000,
     )
+    # pyamg leaves the coarse operators and transfers in BSR format (1 x 1 blocks here), whose
+    # Gauss-Seidel and products are slower than CSR's: 1e6 seed system, one W-cycle 0.25 s
+    # instead of 0.32 s, GMRES 13.4 s instead of 14.8 s, the same iterations.
+    for level in ml.levels:
+        for name in ("A", "P", "R"):
+            if hasattr(level, name):
+                setattr(level, name, sp.csr_matrix(getattr(level, name)))
     t1 = time.perf_counter()
     history: list[float] = []
     maxit = 500 if maxiter is None else int(maxiter)

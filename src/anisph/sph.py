@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import compiled
 from .assembly import StencilPattern, divergence_difference_matrix, gradient_difference_matrix, row_sums
 from .cloud import DEFAULT_ETA, ParticleCloud
-from .kernels import Kernel, get_kernel
+from .kernels import KERNELS, Kernel, get_kernel
 from .neighbours import Pairs, neighbour_pairs, pair_blocks
 from .tensors import pair_tensor_products
 
@@ -129,6 +129,25 @@ class Geometry:
     def n(self) -> int:
         return self.cloud.n
 
+    def fused_kernel(self) -> tuple[int, float, float] | None:
+        """(code, sigma / h^d, -sigma / h^(d + 2)) of the kernel for the compiled pair kernels, or None.
+
+        None where numba is off or the kernel is not one of :mod:`anisph.kernels`' own (the
+        compiled kernels evaluate W and F pair by pair from the offsets, so that neither the
+        offsets nor W, F are stored; any other kernel runs on the numpy path).
+        """
+        code = compiled.KERNEL_CODES.get(self.kernel.name)
+        if not compiled.enabled() or code is None or type(self.kernel) is not KERNELS[self.kernel.name]:
+            return None
+        sigma, d = self.kernel.sigma, self.dim
+        return code, sigma / self.h**d, -sigma / self.h ** (d + 2)
+
+    @cached_property
+    def _moments(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        kernel = self.fused_kernel()
+        assert kernel is not None
+        return compiled.pair_moments(self.pairs.indptr, self.pairs.j, self.cloud.points, self.cloud.volumes, self.h, kernel)
+
     @cached_property
     def pairs(self) -> Pairs:
         """Ordered neighbour pairs with r_IJ < 2h."""
@@ -183,12 +202,16 @@ class Geometry:
     @cached_property
     def first_moment(self) -> NDArray[np.float64]:
         """N_I = sum_J V_J F_IJ x_IJ, (N, d); 0 in the continuum interior."""
+        if self.fused_kernel() is not None:
+            return self._moments[1]
         x = self.pairs.x
         return np.column_stack([row_sums(self.pairs, self.vf * x[:, a]) for a in range(self.dim)])
 
     @cached_property
     def gamma(self) -> NDArray[np.float64]:
         """Gamma_I = sum_J V_J F_IJ x_IJ (x) x_IJ, (N, d, d); I in the continuum interior."""
+        if self.fused_kernel() is not None:
+            return self._moments[0]
         x = self.pairs.x
         d = self.dim
         out = np.empty((self.n, d, d))
@@ -232,6 +255,12 @@ class Geometry:
     @cached_property
     def sph_gradient_weights(self) -> NDArray[np.float64]:
         """V_J g~_IJ, (P, d): <grad p>_I = sum_J V_J (p_J - p_I) g~_IJ, exact for linear p."""
+        kernel = self.fused_kernel()
+        if kernel is not None:
+            pairs = self.pairs
+            return compiled.gradient_weights(
+                pairs.indptr, pairs.j, self.cloud.points, self.cloud.volumes, self.h, kernel, "sph", self.correction_inverse
+            )
         return self._corrected_x(self.vf)
 
     @cached_property
@@ -245,11 +274,11 @@ class Geometry:
         pairs = self.pairs
         d = self.dim
         k = d + d * (d + 1) // 2
-        omega = self.times_vj(self.w)
-        fast = compiled.enabled()
-        if fast:
-            normal = compiled.least_squares_normal(pairs.indptr, pairs.x, self.h, omega)
+        kernel = self.fused_kernel()
+        if kernel is not None:
+            normal = compiled.least_squares_normal(pairs.indptr, pairs.j, self.cloud.points, self.cloud.volumes, self.h, kernel)
         else:
+            omega = self.times_vj(self.w)
             s = pairs.x / self.h
             phi = [s[:, a] for a in range(d)] + [s[:, a] * s[:, b] for a in range(d) for b in range(a, d)]
             normal = np.empty((self.n, k, k))
@@ -258,9 +287,12 @@ class Geometry:
                 for q in range(m, k):
                     normal[:, m, q] = row_sums(pairs, wphi * phi[q])
                     normal[:, q, m] = normal[:, m, q]
-        lam = np.linalg.eigvalsh(normal)
-        top = np.where(lam[:, -1] > 0, lam[:, -1], 1.0)
-        rcond = np.where(lam[:, -1] > 0, lam[:, 0] / top, 0.0)
+        if kernel is not None:
+            inv, rcond = compiled.symmetric_inverse(normal)
+        else:
+            lam = np.linalg.eigvalsh(normal)
+            top = np.where(lam[:, -1] > 0, lam[:, -1], 1.0)
+            rcond = np.where(lam[:, -1] > 0, lam[:, 0] / top, 0.0)
         bad = np.flatnonzero(~(rcond >= RCOND_MIN_LSQ))
         if bad.size:
             kk = int(bad[0])
@@ -269,9 +301,9 @@ class Geometry:
                 f"least-squares gradient ({k} unknowns); first: particle {kk} at {self.cloud.points[kk].tolist()} "
                 f"with {int(pairs.counts[kk])} neighbours (rcond {rcond[kk]:.2g}). Increase eta or use the 'sph' gradient."
             )
+        if kernel is not None:
+            return compiled.gradient_weights(pairs.indptr, pairs.j, self.cloud.points, self.cloud.volumes, self.h, kernel, "quadratic", inv)
         inv = np.linalg.inv(normal)
-        if fast:
-            return compiled.least_squares_weights(pairs.indptr, pairs.x, self.h, omega / self.h, inv)
         rows = [[np.ascontiguousarray(inv[:, a, m]) for m in range(k)] for a in range(d)]
         out = np.empty((d, len(pairs)))
         # Block by block: block-sized temporaries are recycled, P-sized ones cost fresh pages.

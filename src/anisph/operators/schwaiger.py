@@ -18,6 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from .. import compiled
 from ..assembly import difference_matrix
 from ..sph import Geometry
 from ..neighbours import pair_blocks
@@ -47,7 +48,8 @@ def spherical_coefficients(
     """Pair coefficients a_IJ (P,) of the spherical operator for the scalar field m (N,).
 
     a_IJ = kappa_I (V_J c_IJ F_IJ - 2 m_I N_I . V_J g~_IJ); the N-term is dropped when
-    ``normalised_only``. With them (L p)_I = sum_J a_IJ (p_J - p_I).
+    ``normalised_only``. With them (L p)_I = sum_J a_IJ (p_J - p_I). With numba and a built-in
+    kernel (:meth:`Geometry.fused_kernel`) in one pass over the pairs, F_IJ and c_IJ evaluated there.
     """
     m = np.asarray(m, dtype=np.float64)
     if m.shape != (geometry.n,):
@@ -56,6 +58,18 @@ def spherical_coefficients(
         k = int(np.argmax(~(np.isfinite(m) & (m > 0))))
         raise ValueError(f"m must be positive and finite; particle {k} has m = {m[k]}")
     pairs = geometry.pairs
+    kernel = geometry.fused_kernel()
+    if kernel is not None:
+        if mean not in ("harmonic", "arithmetic"):
+            raise ValueError(f"mean must be 'harmonic' or 'arithmetic', got {mean!r}")
+        if normalised_only:
+            moment, weights = np.zeros((0, geometry.dim)), np.zeros((0, geometry.dim))
+        else:
+            moment, weights = 2.0 * m[:, None] * geometry.first_moment, geometry.gradient_weights
+        return compiled.spherical_pairs(
+            pairs.indptr, pairs.j, geometry.cloud.points, geometry.cloud.volumes, geometry.h, kernel, m,
+            mean == "harmonic", normalisation(geometry), moment, weights,
+        )
     coeff = kernel_sum_coefficients(geometry, m, mean)
     if not normalised_only:
         moment = 2.0 * m[:, None] * geometry.first_moment
