@@ -65,6 +65,26 @@ def test_product_equals_assembled_matrix(cloud, variable: bool, gradient: str, p
         np.testing.assert_allclose(L @ p, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
 
 
+@pytest.mark.parametrize("order", ["lattice", "shuffled"])
+def test_product_in_both_sweeps(order: str) -> None:
+    pytest.importorskip("numba")
+    # A long strip in lattice order has neighbours within a few hundred indices: the one-sweep
+    # product runs; shuffled, the bandwidth is ~N and the two-pass product runs.
+    cloud = jitter(lattice((120, 9), upper=(1.0, 8.0 / 119.0)), amplitude=0.2, seed=4)
+    if order == "shuffled":
+        perm = np.random.default_rng(0).permutation(cloud.n)
+        cloud = anisph.ParticleCloud(cloud.points[perm], volumes=cloud.volumes[perm], boundary=cloud.boundary[perm], spacing=cloud.spacing)
+    L = operator_of(cloud, variable=True)
+    pairs = L.geometry.pairs
+    reach = compiled.bandwidth(pairs.indptr, pairs.j)
+    assert reach == int(np.abs(pairs.j.astype(np.int64) - pairs.i).max())
+    lagged = cloud.n >= 4 * compiled.numba.get_num_threads() * reach
+    assert lagged == (order == "lattice")
+    p = np.random.default_rng(2).standard_normal(cloud.n)
+    ref = L.tocsr() @ p
+    np.testing.assert_allclose(L @ p, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+
+
 @pytest.mark.parametrize("shape", [(25, 23), (13, 13, 13)])
 def test_product_on_polynomials(shape, path: str) -> None:
     cloud = lattice(shape)

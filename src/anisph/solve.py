@@ -39,7 +39,7 @@ from .operators import DEFAULT_SCHEME, scheme_module
 from .problem import Problem
 from .solution import Solution
 from .matrix_free import SystemOperator
-from .solvers import DIRECT_MAX_NNZ, solve_linear
+from .solvers import DIRECT_MAX_NNZ, FILTER_THETA, filtered_matrix, solve_linear
 from .sph import GRADIENT_WEIGHTS, Geometry
 
 DEFAULT_GRADIENT = "quadratic"
@@ -157,7 +157,7 @@ def solve(
         ``operator`` form: lukyanov-vuik with a deviatoric part), AMG built on its 2h part. None
         (default): where numba runs and AMG would be used (the 4h system estimated above
         :data:`anisph.solvers.DIRECT_MAX_NNZ`). ``solution.matrix`` is then assembled on first access,
-        and ``info["nnz"]`` counts the stored 2h preconditioner matrix.
+        and ``info["nnz"]`` counts the stored preconditioner matrix (the 2h part, filtered).
     progress : callable receiving one-line progress messages (the library never prints)
     **scheme_options : passed to the scheme's assemble (e.g. mean="arithmetic")
     """
@@ -208,7 +208,8 @@ def solve(
     b = rhs(problem)
     if unassembled:
         A: sp.csr_matrix | SystemOperator = SystemOperator(problem, L, R)
-        preconditioner, _ = system(problem, L.compact(), R, overwrite=True)
+        # Filtered here, so that the 2h matrix itself is not held during the solve.
+        preconditioner = filtered_matrix(system(problem, L.compact(), R, overwrite=True)[0], FILTER_THETA)
         nnz = preconditioner.nnz
     else:
         A, _ = system(problem, L, R, overwrite=True)
@@ -243,7 +244,8 @@ def solve(
     if problem.pure_neumann:
         p, lin = _solve_pure_neumann(problem, A, b, solver, tol, maxiter, krylov, neumann_tol, preconditioner)
     else:
-        p, lin = solve_linear(A, b, solver=solver, tol=tol, maxiter=maxiter, krylov=krylov, preconditioner=preconditioner)
+        p, lin = solve_linear(A, b, solver=solver, tol=tol, maxiter=maxiter, krylov=krylov, preconditioner=preconditioner,
+                              filtered=preconditioner is not None)
     # Identity rows: an iterative solve meets them only to its tolerance; the data are known exactly.
     p[problem.dirichlet_mask] = problem.dirichlet_values
     timings["solve"] = time.perf_counter() - t0

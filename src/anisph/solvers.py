@@ -73,10 +73,12 @@ def solve_linear(
     maxiter: int | None = None,
     krylov: str = "gmres",
     preconditioner: sp.spmatrix | None = None,
+    filtered: bool = False,
 ) -> tuple[NDArray[np.float64], dict[str, Any]]:
     """Solve A x = b; returns (x, info) with info: solver, iterations, residual, residuals, setup/solve time.
 
-    ``preconditioner`` is the sparse matrix the AMG hierarchy is built on (default: A itself); a
+    ``preconditioner`` is the sparse matrix the AMG hierarchy is built on after
+    :func:`filtered_matrix` (default: A itself), or as it is with ``filtered``; a
     LinearOperator ``A`` (a matrix-free system, :mod:`anisph.matrix_free`) needs one and is solved
     with "amg" ("auto" means "amg" then). Raises SolverError when the true relative residual
     ||b - A x|| / ||b|| exceeds ``tol``.
@@ -112,7 +114,12 @@ def solve_linear(
     if solver == "direct":
         x, info = _direct(A, b)
     else:
-        x, info = _amg(A, b, tol, maxiter, krylov, A if preconditioner is None else preconditioner)
+        t0 = time.perf_counter()
+        base = A if preconditioner is None else preconditioner
+        base = base if filtered else filtered_matrix(base, FILTER_THETA)
+        t_filter = time.perf_counter() - t0
+        x, info = _amg(A, b, tol, maxiter, krylov, base)
+        info["setup_time"] += t_filter
     residual = float(np.linalg.norm(b - A @ x)) / bnorm if np.isfinite(x).all() else float("inf")
     info["residual"] = residual
     if not residual <= tol:
@@ -192,7 +199,7 @@ def _amg(
 
     t0 = time.perf_counter()
     ml = pyamg.smoothed_aggregation_solver(
-        filtered_matrix(base, FILTER_THETA),
+        base,
         symmetry=AMG_SYMMETRY,
         strength=AMG_STRENGTH,
         smooth=("jacobi", {"weighting": "local"}),
