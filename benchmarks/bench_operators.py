@@ -11,6 +11,10 @@ builds a jittered lattice with lattice volumes and a constant full tensor (2D: [
 - ``scheme``: the same call again on the now warm Geometry (pairs, moments, G and D cached): the
   scheme's own work.
 
+``lukyanov-vuik/matrix-free`` times :func:`anisph.operators.lukyanov_vuik.operator` instead (the
+operator ready to apply, :mod:`anisph.matrix_free`; with numba nothing else is laid out), and
+``compact`` the 2h part built on it for the AMG preconditioner; its nnz/row is that part's.
+
 Medians are reported with nnz per row and the ratios to ``bare`` of the same process. Usage::
 
     python -m benchmarks.bench_operators --sizes 2:1e5 3:1e5 --etas 1.3 2.0
@@ -35,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 import anisph
-from anisph.operators import SCHEMES
+from anisph.operators import SCHEMES, lukyanov_vuik
 from anisph.sph import Geometry
 from anisph.tensors import TensorField
 from benchmarks.bench_core import environment, jittered_lattice, parse_sizes, peak_rss_mb, merged, run_worker, time_bare, write_results
@@ -43,7 +47,8 @@ from benchmarks.bench_core import environment, jittered_lattice, parse_sizes, pe
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SIZES = ["2:1e5,1e6", "3:1e5"]
 DEFAULT_ETAS = [1.3, 2.0]
-DEFAULT_SCHEMES = [s for s in SCHEMES if s != "mfdm"]
+MATRIX_FREE = "lukyanov-vuik/matrix-free"
+DEFAULT_SCHEMES = [s for s in SCHEMES if s != "mfdm"] + [MATRIX_FREE]
 DEFAULT_OUTPUT = ROOT / "benchmarks" / "results" / "operators.json"
 
 
@@ -65,7 +70,12 @@ def worker(spec: dict) -> dict:
     eta, scheme = spec["eta"], spec["scheme"]
     mobility = TensorField.constant(full_tensor(spec["dim"]))
     radius = 2.0 * eta * cloud.spacing
-    out: dict = {"n": cloud.n, "bare": [], "total": [], "after_pairs": [], "scheme": []}
+    out: dict = {"n": cloud.n, "bare": [], "total": [], "after_pairs": [], "scheme": [], "compact": []}
+    matrix_free = scheme == MATRIX_FREE
+
+    def build(geo: Geometry):
+        return lukyanov_vuik.operator(geo, mobility) if matrix_free else anisph.assemble(scheme, geo, mobility)
+
     for _ in range(spec["repeats"]):
         elapsed, _count = time_bare(cloud.points, radius)
         out["bare"].append(elapsed)
@@ -74,18 +84,24 @@ def worker(spec: dict) -> dict:
         t0 = time.perf_counter()
         _ = geo.pairs
         t1 = time.perf_counter()
-        matrix = anisph.assemble(scheme, geo, mobility)
+        matrix = build(geo)
         t2 = time.perf_counter()
         out["total"].append(t2 - t0)
         out["after_pairs"].append(t2 - t1)
-        out["nnz"] = int(matrix.nnz)
+        if matrix_free:
+            compact = matrix.compact()
+            out["compact"].append(time.perf_counter() - t2)
+            out["nnz"] = int(compact.nnz)
+            del compact
+        else:
+            out["nnz"] = int(matrix.nnz)
         out["pairs"] = len(geo.pairs)
         del matrix
         gc.collect()
-        if scheme != "brookshaw":
+        if scheme != "brookshaw" and not matrix_free:
             _ = geo.divergence_matrix, geo.first_moment
         t3 = time.perf_counter()
-        matrix = anisph.assemble(scheme, geo, mobility)
+        matrix = build(geo)
         out["scheme"].append(time.perf_counter() - t3)
         del matrix, geo
         gc.collect()
@@ -112,6 +128,7 @@ def run_case(dim: int, n: int, eta: float, scheme: str, args: argparse.Namespace
         "after_pairs_s": med(raw["after_pairs"]),
         "scheme_s": med(raw["scheme"]),
         "scheme_ratio": med(raw["scheme"]) / bare,
+        "compact_s": med(raw["compact"]) if raw["compact"] else None,
         "peak_rss_mb": raw["rss_peak_mb"],
         "runs": raw,
     }
@@ -122,14 +139,15 @@ def case_key(row: dict) -> tuple:
 
 
 def format_table(rows: list[dict]) -> str:
-    head = (f"{'d':>2} {'N':>9} {'eta':>4} {'scheme':<14} {'nnz/row':>8} {'bare s':>7} {'total s':>8} "
-            f"{'x bare':>7} {'-pairs s':>8} {'scheme s':>8} {'x bare':>7} {'RSS':>8}")
+    head = (f"{'d':>2} {'N':>9} {'eta':>4} {'scheme':<26} {'nnz/row':>8} {'bare s':>7} {'total s':>8} "
+            f"{'x bare':>7} {'-pairs s':>8} {'scheme s':>8} {'x bare':>7} {'2h s':>6} {'RSS':>8}")
     lines = [head, "-" * len(head)]
     for r in rows:
         lines.append(
-            f"{r['dim']:>2} {r['n']:>9} {r['eta']:>4} {r['scheme']:<14} {r['nnz_per_row']:>8.1f} "
+            f"{r['dim']:>2} {r['n']:>9} {r['eta']:>4} {r['scheme']:<26} {r['nnz_per_row']:>8.1f} "
             f"{r['bare_s']:>7.3f} {r['total_s']:>8.3f} {r['total_ratio']:>7.1f} {r['after_pairs_s']:>8.3f} "
-            f"{r['scheme_s']:>8.3f} {r['scheme_ratio']:>7.1f} {r['peak_rss_mb']:>6.0f}MB"
+            f"{r['scheme_s']:>8.3f} {r['scheme_ratio']:>7.1f} "
+            f"{'' if r.get('compact_s') is None else format(r['compact_s'], '.2f'):>6} {r['peak_rss_mb']:>6.0f}MB"
         )
     return "\n".join(lines)
 
@@ -156,9 +174,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.repeats < 3:
         parser.error("--repeats must be at least 3 (median of >= 3 runs)")
-    unknown = [s for s in args.schemes if s not in SCHEMES]
+    unknown = [s for s in args.schemes if s not in SCHEMES + (MATRIX_FREE,)]
     if unknown:
-        parser.error(f"--schemes: unknown {unknown}; known schemes: {', '.join(SCHEMES)}")
+        parser.error(f"--schemes: unknown {unknown}; known schemes: {', '.join(SCHEMES + (MATRIX_FREE,))}")
     cases = parse_sizes(args.sizes)
 
     rows = []
@@ -169,7 +187,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"done {dim}D N={rows[-1]['n']} eta={eta} {scheme}", file=sys.stderr, flush=True)
     print(f"kernel = {args.kernel}, jitter {args.amplitude}, constant full tensor, median of {args.repeats}; "
           "'x bare' = time / bare cKDTree.query_pairs(2h) in the same process; "
-          "'-pairs' = total without the pair search; 'scheme' = on a warm Geometry")
+          "'-pairs' = total without the pair search; 'scheme' = on a warm Geometry; '2h s' = the matrix-free "
+          "operator's 2h part (AMG's matrix)")
     print(format_table(rows))
 
     meta = {"kernel": args.kernel, "amplitude": args.amplitude, "seed": args.seed, "repeats": args.repeats,

@@ -52,7 +52,7 @@ from benchmarks.bench_core import jittered_lattice, merged, parse_sizes, peak_rs
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SIZES = ["2:1e4,1e5,1e6", "3:1e5,1e6"]
 QUICK_SIZES = ["2:2e3,1e4", "3:4e3"]
-DEFAULT_SCHEMES = ["lukyanov-vuik", "full-moment", "brookshaw"]
+DEFAULT_SCHEMES = ["lukyanov-vuik", bench_operators.MATRIX_FREE, "full-moment", "brookshaw"]
 DEFAULT_ETAS = [1.3, 2.0]
 STAGES = ("pairs", "G", "assembly", "solve", "end-to-end")
 SOLVE_TOL = 1e-8
@@ -98,11 +98,13 @@ def end_to_end_worker(spec: dict) -> dict:
         out["bare"].append(time_bare(cloud.points, radius)[0])
         gc.collect()
         t0 = time.perf_counter()
-        sol = anisph.solve(problem, eta=spec["eta"], kernel=spec["kernel"], tol=SOLVE_TOL)
+        sol = anisph.solve(problem, eta=spec["eta"], kernel=spec["kernel"], tol=SOLVE_TOL,
+                           matrix_free=None if spec.get("matrix_free", "auto") == "auto" else False)
         out["time"].append(time.perf_counter() - t0)
         out["timings"].append(sol.info["timings"])
         out["iterations"].append(sol.info["iterations"])
         out["solver"], out["nnz"] = sol.info["solver"], sol.info["nnz"]
+        out["matrix_free"] = sol.info["matrix_free"]
         out["e_p"] = float(anisph.errors(sol)["e_p"])
         del sol
         gc.collect()
@@ -171,11 +173,12 @@ def run_case(dim: int, n: int, args: argparse.Namespace) -> list[dict]:
                      iterations=statistics.median(raw["iterations"]), nnz_per_row=raw["nnz"] / raw["n"]))
     if "end-to-end" in args.stages:
         for eta in args.etas:
-            raw = run_worker({**base, "kind": "end-to-end", "eta": eta})
+            raw = run_worker({**base, "kind": "end-to-end", "eta": eta, "matrix_free": args.matrix_free})
             stages = {k: statistics.median(t[k] for t in raw["timings"]) for k in raw["timings"][0]}
-            note(row(dim, raw["n"], "end-to-end", eta, raw["time"], raw["bare"], raw["rss_peak_mb"],
+            figure = "end-to-end" if args.matrix_free == "auto" else "end-to-end assembled"
+            note(row(dim, raw["n"], figure, eta, raw["time"], raw["bare"], raw["rss_peak_mb"],
                      iterations=statistics.median(raw["iterations"]), solver=raw["solver"], e_p=raw["e_p"],
-                     nnz_per_row=raw["nnz"] / raw["n"], stage_s=stages))
+                     nnz_per_row=raw["nnz"] / raw["n"], stage_s=stages, matrix_free=raw["matrix_free"]))
     return rows
 
 
@@ -196,18 +199,18 @@ def exponents(rows: list[dict]) -> list[dict]:
 
 
 def format_table(rows: list[dict], slopes: list[dict]) -> str:
-    head = (f"{'d':>2} {'N':>8} {'figure':<26} {'eta':>4} {'runs':>4} {'time s':>8} {'bare s':>7} {'x bare':>7} "
+    head = (f"{'d':>2} {'N':>8} {'figure':<36} {'eta':>4} {'runs':>4} {'time s':>8} {'bare s':>7} {'x bare':>7} "
             f"{'nnz/row':>7} {'iter':>5} {'RSS MB':>7} {'B/part':>7}")
     lines = [head, "-" * len(head)]
     for r in sorted(rows, key=lambda r: (r["dim"], r["figure"], r["eta"], r["n"])):
         nnz = f"{r['nnz_per_row']:.0f}" if "nnz_per_row" in r else ""
         its = f"{r['iterations']:.0f}" if "iterations" in r else ""
-        lines.append(f"{r['dim']:>2} {r['n']:>8} {r['figure']:<26} {r['eta']:>4} {r['runs']:>4} {r['time_s']:>8.3f} "
+        lines.append(f"{r['dim']:>2} {r['n']:>8} {r['figure']:<36} {r['eta']:>4} {r['runs']:>4} {r['time_s']:>8.3f} "
                      f"{r['bare_s']:>7.3f} {r['ratio']:>7.2f} {nnz:>7} {its:>5} {r['peak_rss_mb']:>7.0f} "
                      f"{r['rss_bytes_per_particle']:>7.0f}")
     if slopes:
         lines += ["", "cost exponent (log-log fit of time over N):"]
-        lines += [f"  {s['dim']}D {s['figure']:<26} eta {s['eta']}: {s['exponent']:.2f}  (N = {s['sizes']})"
+        lines += [f"  {s['dim']}D {s['figure']:<36} eta {s['eta']}: {s['exponent']:.2f}  (N = {s['sizes']})"
                   for s in slopes]
     return "\n".join(lines)
 
@@ -222,6 +225,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--solvers", nargs="+", default=["amg", "direct"], choices=["amg", "direct"])
     parser.add_argument("--krylov", default="gmres", choices=["gmres", "bicgstab"])
     parser.add_argument("--direct-max-nnz", type=int, default=2_000_000, help="skip SuperLU above this nnz")
+    parser.add_argument("--matrix-free", default="auto", choices=["auto", "off"],
+                        help="end-to-end: anisph.solve's automatic choice, or the assembled matrix ('end-to-end assembled')")
     parser.add_argument("--kernel", default="cubic", choices=["cubic", "wendland"])
     parser.add_argument("--amplitude", type=float, default=0.3, help="jitter of the pairs/G/assembly clouds, in dx")
     parser.add_argument("--seed", type=int, default=0)
@@ -239,9 +244,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.repeats < 3 and not args.allow_few_repeats:
         parser.error("--repeats must be at least 3 (median of >= 3 runs) unless --allow-few-repeats")
-    unknown = [s for s in args.schemes if s not in anisph.SCHEMES]
+    known = anisph.SCHEMES + (bench_operators.MATRIX_FREE,)
+    unknown = [s for s in args.schemes if s not in known]
     if unknown:
-        parser.error(f"--schemes: unknown {unknown}; known: {', '.join(anisph.SCHEMES)}")
+        parser.error(f"--schemes: unknown {unknown}; known: {', '.join(known)}")
     sizes = args.sizes or (QUICK_SIZES if args.quick else DEFAULT_SIZES)
     if args.etas is None:
         args.etas = [2.0] if args.quick else DEFAULT_ETAS

@@ -112,14 +112,20 @@ def pair_moments(
     return _moments(indptr, j, np.ascontiguousarray(points), volumes, float(h), code, sf)
 
 
-def least_squares_normal(
+def least_squares_inverse_rows(
     indptr: NDArray[np.int64], j: NDArray[np.integer], points: NDArray[np.float64], volumes: NDArray[np.float64],
     h: float, kernel: tuple[int, float, float],
-) -> NDArray[np.float64]:
-    """A_I = sum_J V_J W_IJ phi_IJ phi_IJ^T, phi = (s, s_a s_b for a <= b), s = x_IJ / h, (N, k, k), k = d (d + 3) / 2."""
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The first d rows of A_I^{-1} (N, d, k) and lambda_min / lambda_max of A_I (N,), A_I = sum_J V_J W_IJ phi_IJ phi_IJ^T.
+
+    phi = (s, s_a s_b for a <= b), s = x_IJ / h, k = d (d + 3) / 2: the least-squares normal
+    matrices, each formed, diagonalised (:func:`symmetric_inverse`) and dropped in one pass, so
+    that neither (N, k, k) stack is stored (1.3 GB at 1e6 particles in 3D); only the gradient
+    rows of the inverse enter the weights.
+    """
     code, sw, _ = kernel
     d = points.shape[1]
-    return _normal(indptr, j, np.ascontiguousarray(points), volumes, float(h), code, sw, d * (d + 3) // 2)
+    return _normal_inverse(indptr, j, np.ascontiguousarray(points), volumes, float(h), code, sw, d * (d + 3) // 2)
 
 
 def symmetric_inverse(matrices: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -137,7 +143,8 @@ def gradient_weights(
     h: float, kernel: tuple[int, float, float], method: str, inverse: NDArray[np.float64],
 ) -> NDArray[np.float64]:
     """Gradient weights w_IJ (P, d): "sph" V_J F_IJ C_I^{-T} x_IJ (``inverse`` C_I^{-1}, (N, d, d));
-    "quadratic" V_J W_IJ / h (A_I^{-1} phi_IJ)[:d] (``inverse`` A_I^{-1}, (N, k, k))."""
+    "quadratic" V_J W_IJ / h (A_I^{-1} phi_IJ)[:d] (``inverse``: the first d rows of A_I^{-1}, (N, d, k),
+    :func:`least_squares_inverse_rows`)."""
     code, sw, sf = kernel
     inv = np.ascontiguousarray(inverse)
     pts = np.ascontiguousarray(points)
@@ -648,64 +655,94 @@ if numba is not None:
         return v[0] * b[r, 0]
 
 
+    @numba.njit(cache=True, inline="always")
+    def _jacobi_inverse(a, v, out):  # pragma: no cover - compiled
+        """Overwrites a (k, k) and v; out (rows, k) gets the first rows of a^{-1}; returns lambda_min / lambda_max."""
+        k = a.shape[0]
+        for p in range(k):
+            for q in range(k):
+                v[p, q] = 1.0 if p == q else 0.0
+        scale = 0.0
+        for p in range(k):
+            for q in range(k):
+                scale += a[p, q] * a[p, q]
+        for _ in range(100):
+            off = 0.0
+            for p in range(k):
+                for q in range(p + 1, k):
+                    off += a[p, q] * a[p, q]
+            if off <= 1e-34 * scale:
+                break
+            for p in range(k - 1):
+                for q in range(p + 1, k):
+                    apq = a[p, q]
+                    if apq == 0.0:
+                        continue
+                    theta = (a[q, q] - a[p, p]) / (2.0 * apq)
+                    t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                    if theta < 0.0:
+                        t = -t
+                    c = 1.0 / np.sqrt(t * t + 1.0)
+                    s = t * c
+                    for r in range(k):
+                        arp = a[r, p]
+                        arq = a[r, q]
+                        a[r, p] = c * arp - s * arq
+                        a[r, q] = s * arp + c * arq
+                    for r in range(k):
+                        apr = a[p, r]
+                        aqr = a[q, r]
+                        a[p, r] = c * apr - s * aqr
+                        a[q, r] = s * apr + c * aqr
+                    for r in range(k):
+                        vrp = v[r, p]
+                        vrq = v[r, q]
+                        v[r, p] = c * vrp - s * vrq
+                        v[r, q] = s * vrp + c * vrq
+        top = a[0, 0]
+        low = a[0, 0]
+        for p in range(1, k):
+            top = max(top, a[p, p])
+            low = min(low, a[p, p])
+        for p in range(out.shape[0]):
+            for q in range(k):
+                acc = 0.0
+                for r in range(k):
+                    acc += v[p, r] * v[q, r] / a[r, r]
+                out[p, q] = acc
+        return low / top if top > 0.0 else 0.0
+
     @_jit
     def _symmetric_inverse(mats):  # pragma: no cover - compiled
         n, k = mats.shape[0], mats.shape[1]
         inv = np.empty_like(mats)
         ratio = np.empty(n)
         for i in numba.prange(n):
-            a = mats[i].copy()
-            v = np.eye(k)
-            scale = 0.0
-            for p in range(k):
-                for q in range(k):
-                    scale += a[p, q] * a[p, q]
-            for _ in range(100):
-                off = 0.0
-                for p in range(k):
-                    for q in range(p + 1, k):
-                        off += a[p, q] * a[p, q]
-                if off <= 1e-34 * scale:
-                    break
-                for p in range(k - 1):
-                    for q in range(p + 1, k):
-                        apq = a[p, q]
-                        if apq == 0.0:
-                            continue
-                        theta = (a[q, q] - a[p, p]) / (2.0 * apq)
-                        t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
-                        if theta < 0.0:
-                            t = -t
-                        c = 1.0 / np.sqrt(t * t + 1.0)
-                        s = t * c
-                        for r in range(k):
-                            arp = a[r, p]
-                            arq = a[r, q]
-                            a[r, p] = c * arp - s * arq
-                            a[r, q] = s * arp + c * arq
-                        for r in range(k):
-                            apr = a[p, r]
-                            aqr = a[q, r]
-                            a[p, r] = c * apr - s * aqr
-                            a[q, r] = s * apr + c * aqr
-                        for r in range(k):
-                            vrp = v[r, p]
-                            vrq = v[r, q]
-                            v[r, p] = c * vrp - s * vrq
-                            v[r, q] = s * vrp + c * vrq
-            top = a[0, 0]
-            low = a[0, 0]
-            for p in range(1, k):
-                top = max(top, a[p, p])
-                low = min(low, a[p, p])
-            ratio[i] = low / top if top > 0.0 else 0.0
-            for p in range(k):
-                for q in range(p, k):
-                    acc = 0.0
-                    for r in range(k):
-                        acc += v[p, r] * v[q, r] / a[r, r]
-                    inv[i, p, q] = acc
-                    inv[i, q, p] = acc
+            ratio[i] = _jacobi_inverse(mats[i].copy(), np.empty((k, k)), inv[i])
+        return inv, ratio
+
+    @_jit
+    def _normal_inverse(indptr, j, pts, vol, h, code, sw, k):  # pragma: no cover - compiled
+        n, dim = pts.shape
+        inv = np.empty((n, dim, k))
+        ratio = np.empty(n)
+        for i in numba.prange(n):
+            x = np.empty(dim)
+            phi = np.empty(k)
+            a = np.zeros((k, k))
+            for e in range(indptr[i], indptr[i + 1]):
+                b = j[e]
+                r = _offset(pts, i, b, x)
+                omega = vol[b] * (sw * _shape(r / h, code, dim)[0])
+                _monomials(x, h, phi, dim)
+                for m in range(k):
+                    wm = omega * phi[m]
+                    for q in range(m, k):
+                        a[m, q] += wm * phi[q]
+            for m in range(k):
+                for q in range(m):
+                    a[m, q] = a[q, m]
+            ratio[i] = _jacobi_inverse(a, np.empty((k, k)), inv[i])
         return inv, ratio
 
     @numba.njit(cache=True, inline="always")
@@ -761,30 +798,9 @@ if numba is not None:
         return gamma, first
 
     @_jit
-    def _normal(indptr, j, pts, vol, h, code, sw, k):  # pragma: no cover - compiled
-        n, dim = pts.shape
-        out = np.zeros((n, k, k))
-        for i in numba.prange(n):
-            x = np.empty(dim)
-            phi = np.empty(k)
-            for e in range(indptr[i], indptr[i + 1]):
-                b = j[e]
-                r = _offset(pts, i, b, x)
-                omega = vol[b] * (sw * _shape(r / h, code, dim)[0])
-                _monomials(x, h, phi, dim)
-                for m in range(k):
-                    wm = omega * phi[m]
-                    for q in range(m, k):
-                        out[i, m, q] += wm * phi[q]
-            for m in range(k):
-                for q in range(m):
-                    out[i, m, q] = out[i, q, m]
-        return out
-
-    @_jit
     def _lsq_weights(indptr, j, pts, vol, h, code, sw, inverse):  # pragma: no cover - compiled
         n, dim = pts.shape
-        k = inverse.shape[1]
+        k = inverse.shape[2]
         out = np.empty((len(j), dim))
         for i in numba.prange(n):
             x = np.empty(dim)

@@ -276,7 +276,7 @@ class Geometry:
         k = d + d * (d + 1) // 2
         kernel = self.fused_kernel()
         if kernel is not None:
-            normal = compiled.least_squares_normal(pairs.indptr, pairs.j, self.cloud.points, self.cloud.volumes, self.h, kernel)
+            inv, rcond = compiled.least_squares_inverse_rows(pairs.indptr, pairs.j, self.cloud.points, self.cloud.volumes, self.h, kernel)
         else:
             omega = self.times_vj(self.w)
             s = pairs.x / self.h
@@ -287,9 +287,6 @@ class Geometry:
                 for q in range(m, k):
                     normal[:, m, q] = row_sums(pairs, wphi * phi[q])
                     normal[:, q, m] = normal[:, m, q]
-        if kernel is not None:
-            inv, rcond = compiled.symmetric_inverse(normal)
-        else:
             lam = np.linalg.eigvalsh(normal)
             top = np.where(lam[:, -1] > 0, lam[:, -1], 1.0)
             rcond = np.where(lam[:, -1] > 0, lam[:, 0] / top, 0.0)
