@@ -1,17 +1,28 @@
 """Optional compiled (numba) kernels of the hot paths; the numpy/scipy path is the reference.
 
 numba is an optional dependency (``pip install "anisph[fast]"``). When it is importable, and the
-environment variable ``ANISPH_NUMBA`` is not ``0``, five steps run here: the symmetrisation of the
-tree's pair list (:mod:`anisph.neighbours`), gradient-shaped matrices straight from the pair list
-(G and the flux operator, :meth:`anisph.sph.Geometry.gradient_shaped`), the least-squares gradient
-weights, the two-step product D blockdiag(T) G of Lukyanov-Vuik without laying out G, D or H, and
-the AMG filter (:func:`anisph.solvers.filtered_matrix`); otherwise the numpy/scipy code next to
-each caller runs. Both give the same pairs and the same matrices to
-rounding (tests/test_compiled.py). Each kernel is written once for every dimension, parallel
-over particles where rows are independent. They compile on first use (about 5 s for all) and are
+environment variable ``ANISPH_NUMBA`` is not ``0``, these steps run here; otherwise the
+numpy/scipy code next to each caller runs:
+
+- the pair list: symmetrisation of the tree's pairs (:mod:`anisph.neighbours`), offsets and
+  distances only on request (:func:`pair_offsets`);
+- the geometry of the built-in kernels, W and F evaluated pair by pair from the points: moments
+  (:func:`pair_moments`), least-squares normal matrices diagonalised per particle
+  (:func:`least_squares_inverse_rows`, :func:`symmetric_inverse`), both gradient weights
+  (:func:`gradient_weights`) and the spherical coefficients (:func:`spherical_pairs`), so that
+  neither offsets nor kernel values are stored (:meth:`anisph.sph.Geometry.fused_kernel`);
+- the Lukyanov-Vuik two-step part: applied (:func:`two_step_apply`, :mod:`anisph.matrix_free`),
+  its 2h part (:func:`two_step_compact`) and assembled (:func:`two_step_product`) without laying
+  out G, D or H;
+- gradient-shaped matrices (G, the flux operator) and the flux itself (:func:`tensor_gradient`);
+- the AMG filter (:func:`anisph.solvers.filtered_matrix`).
+
+Both paths give the same pairs, weights and operators to rounding (tests/test_compiled.py,
+tests/test_matrix_free.py). Each kernel is written once for every dimension, parallel over
+particles where rows are independent. They compile on first use (about 18 s for all on these machines) and are
 cached on disk (``cache=True``: next to this file, or under ``NUMBA_CACHE_DIR``).
 
-The operators' time on these shared 2-core machines is mostly memory: a fresh page costs ~3 ns
+The operators' time on these shared 2-core machines is mostly memory: a fresh page costs ~3-5 ns
 per byte on first touch, so the kernels exist as much to avoid pair- and matrix-sized
 temporaries as for their arithmetic.
 """
