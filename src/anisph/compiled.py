@@ -476,37 +476,17 @@ if numba is not None:
     def _two_step_fill(indptr, j, w, w_diag, t, s_pairs, s_diag, bounds, out_indptr, out_indices, out_data):  # pragma: no cover - compiled
         n = len(indptr) - 1
         dim = w.shape[1]
-        constant = t.shape[0] == 1
         for c in numba.prange(len(bounds) - 1):
             # pos[col]: where column col sits in the output; below the row's start = not in this row yet.
             pos = np.full(n, -1, dtype=np.int64)
-            dv = np.empty(dim)
             u = np.empty(dim)
             for i in range(bounds[c], bounds[c + 1]):
                 start = out_indptr[i]
                 end = start
                 for q in range(indptr[i], indptr[i + 1] + 1):
-                    if q < indptr[i + 1]:
-                        k = j[q]
-                        for a in range(dim):
-                            dv[a] = w[q, a]
-                    else:
-                        k = i
-                        for a in range(dim):
-                            dv[a] = w_diag[i, a]
-                    tk = 0 if constant else k
-                    for b in range(dim):
-                        acc = 0.0
-                        for a in range(dim):
-                            acc += dv[a] * t[tk, a, b]
-                        u[b] = acc
+                    k = _left_factor(q, i, indptr, j, w, w_diag, t, u)
                     for r in range(indptr[k], indptr[k + 1] + 1):
-                        if r < indptr[k + 1]:
-                            col = j[r]
-                            v = _dot(u, w, r, dim)
-                        else:
-                            col = k
-                            v = _dot(u, w_diag, k, dim)
+                        col, v = _right_entry(r, k, indptr, j, w, w_diag, u)
                         p = pos[col]
                         if p < start:
                             pos[col] = end
@@ -612,12 +592,10 @@ if numba is not None:
     def _compact_fill(indptr, j, w, w_diag, t, s_pairs, s_diag, bounds, out_indptr, out_indices, out_data):  # pragma: no cover - compiled
         n = len(indptr) - 1
         dim = w.shape[1]
-        constant = t.shape[0] == 1
         with_s = len(s_pairs) > 0
         for c in numba.prange(len(bounds) - 1):
             # pos[col]: the entry of column col in the current row; below the row's start = outside its pattern.
             pos = np.full(n, -1, dtype=np.int64)
-            dv = np.empty(dim)
             u = np.empty(dim)
             for i in range(bounds[c], bounds[c + 1]):
                 start = out_indptr[i]
@@ -631,31 +609,34 @@ if numba is not None:
                 out_indices[diag] = i
                 out_data[diag] = s_diag[i]
                 for q in range(indptr[i], indptr[i + 1] + 1):
-                    if q < indptr[i + 1]:
-                        k = j[q]
-                        for a in range(dim):
-                            dv[a] = w[q, a]
-                    else:
-                        k = i
-                        for a in range(dim):
-                            dv[a] = w_diag[i, a]
-                    tk = 0 if constant else k
-                    for b in range(dim):
-                        acc = 0.0
-                        for a in range(dim):
-                            acc += dv[a] * t[tk, a, b]
-                        u[b] = acc
+                    k = _left_factor(q, i, indptr, j, w, w_diag, t, u)
                     for r in range(indptr[k], indptr[k + 1] + 1):
-                        if r < indptr[k + 1]:
-                            col = j[r]
-                            v = _dot(u, w, r, dim)
-                        else:
-                            col = k
-                            v = _dot(u, w_diag, k, dim)
+                        col, v = _right_entry(r, k, indptr, j, w, w_diag, u)
                         e = pos[col]
                         # Outside the pattern (a position of an earlier row) means the diagonal:
                         # a select, not a branch (about half of the entries fall outside).
                         out_data[e if e >= start else diag] += v
+
+
+    @numba.njit(cache=True, inline="always")
+    def _left_factor(q, i, indptr, j, w, w_diag, t, u):  # pragma: no cover - compiled
+        """K of entry q of row i (its pairs, then q = indptr[i + 1] for K = i), and u = T_K^T w_iK."""
+        dim = w.shape[1]
+        k = j[q] if q < indptr[i + 1] else i
+        tk = 0 if t.shape[0] == 1 else k
+        for b in range(dim):
+            acc = 0.0
+            for a in range(dim):
+                acc += (w[q, a] if q < indptr[i + 1] else w_diag[i, a]) * t[tk, a, b]
+            u[b] = acc
+        return k
+
+    @numba.njit(cache=True, inline="always")
+    def _right_entry(r, k, indptr, j, w, w_diag, u):  # pragma: no cover - compiled
+        """Column and value u . w_KJ of entry r of row K (r = indptr[K + 1]: the diagonal, J = K)."""
+        if r < indptr[k + 1]:
+            return j[r], _dot(u, w, r, w.shape[1])
+        return k, _dot(u, w_diag, k, w.shape[1])
 
     @numba.njit(cache=True, inline="always")
     def _dot(v, b, r, dim):  # pragma: no cover - compiled
