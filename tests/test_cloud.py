@@ -15,8 +15,10 @@ from anisph.cloud import (
     shepard_volumes,
     smooth_map,
     smooth_map_bound,
+    spatial_order,
 )
 from anisph.kernels import CubicSpline, WendlandC2
+from anisph.neighbours import neighbour_pairs
 
 SHAPES = {1: (9,), 2: (6, 7), 3: (4, 5, 6)}
 BOXES = {1: ((-1.0,), (2.0,)), 2: ((0.0, -1.0), (2.0, 0.5)), 3: ((0.0, 0.0, 1.0), (1.0, 2.0, 1.5))}
@@ -447,3 +449,36 @@ def test_lattice_corner_normals_all_combinations(dim: int) -> None:
         corner = np.where(np.asarray(signs) > 0, 1.0, 0.0)
         k = int(np.flatnonzero(np.all(cloud.points == corner, axis=1))[0])
         np.testing.assert_allclose(cloud.normals[k], np.asarray(signs) / math.sqrt(dim), atol=1e-15)
+
+
+@pytest.mark.parametrize("shape", [(31,), (9, 9), (5, 5, 5)])
+def test_spatial_order_keeps_lattice_order(shape) -> None:
+    cloud = lattice(shape)
+    np.testing.assert_array_equal(spatial_order(cloud.points, cloud.spacing), np.arange(cloud.n))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_spatially_sorted_restores_locality_and_carries_data(dim: int) -> None:
+    base = jitter(lattice((17,) * dim if dim == 2 else (9,) * dim), 0.3, seed=1)
+    perm = np.random.default_rng(0).permutation(base.n)
+    shuffled = ParticleCloud(
+        base.points[perm], volumes=base.volumes[perm], boundary=base.boundary[perm], spacing=base.spacing,
+        normals=base.normals[perm], fields={"id": np.arange(base.n)[perm]},
+    )
+    cloud, order = shuffled.spatially_sorted()
+    np.testing.assert_array_equal(np.sort(order), np.arange(base.n))
+    np.testing.assert_array_equal(cloud.points, shuffled.points[order])
+    for name in ("volumes", "boundary", "normals"):
+        np.testing.assert_array_equal(getattr(cloud, name), getattr(shuffled, name)[order])
+    np.testing.assert_array_equal(cloud.fields["id"], shuffled.fields["id"][order])
+    assert cloud.spacing == shuffled.spacing and cloud.volume_method == shuffled.volume_method
+    # Neighbours within 2h at eta 2 are then a few rows apart in index, not across the cloud.
+    radius = 4.0 * base.spacing
+    rows = round(base.n ** (1 / dim))
+    assert neighbour_pairs(cloud.points, radius).bandwidth <= 6 * rows ** (dim - 1)
+    assert neighbour_pairs(shuffled.points, radius).bandwidth > base.n // 2
+
+
+def test_spatial_order_bad_spacing() -> None:
+    with pytest.raises(ValueError, match="spacing must be positive"):
+        spatial_order(np.zeros((3, 2)), 0.0)

@@ -60,6 +60,9 @@ def test_pairs_identical(cloud, eta: float, numpy_path) -> None:
     for name in ("i", "j", "indptr", "x", "r"):
         np.testing.assert_array_equal(getattr(fast, name), getattr(ref, name), err_msg=name)
         assert getattr(fast, name).dtype == getattr(ref, name).dtype
+    with numpy_path:
+        assert ref.bandwidth == int(np.abs(ref.j.astype(np.int64) - ref.i).max())
+    assert fast.bandwidth == ref.bandwidth
 
 
 def test_coinciding_points_still_refused() -> None:

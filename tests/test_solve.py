@@ -270,3 +270,28 @@ def test_bad_scheme_and_problem():
         anisph.solve(problem, "fem")
     with pytest.raises(TypeError, match="Problem"):
         anisph.solve("problem")
+
+
+def test_unordered_cloud_warned_and_order_does_not_change_the_answer(monkeypatch):
+    import importlib
+    import warnings
+
+    from anisph.cases import get_case
+
+    # anisph.solve is the function; the module holds the threshold.
+    monkeypatch.setattr(importlib.import_module("anisph.solve"), "ORDER_CHECK_MIN", 100)
+    base = anisph.jitter(anisph.lattice((25, 25)), 0.2, seed=3)
+    perm = np.random.default_rng(1).permutation(base.n)
+    shuffled = anisph.ParticleCloud(base.points[perm], volumes=base.volumes[perm], boundary=base.boundary[perm],
+                                    spacing=base.spacing)
+    case = get_case("seed", tensor="N")
+    with pytest.warns(anisph.AnisphWarning, match="not in spatial order"):
+        messy = anisph.solve(case.problem(shuffled))
+    assert messy.info["bandwidth"] > base.n // 2
+    cloud, order = shuffled.spatially_sorted()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", anisph.AnisphWarning)
+        tidy = anisph.solve(case.problem(cloud))
+    assert tidy.info["bandwidth"] < base.n // 4
+    np.testing.assert_allclose(tidy.pressure, messy.pressure[order], atol=1e-10 * np.abs(messy.pressure).max())
+    np.testing.assert_allclose(tidy.flux, messy.flux[order], atol=1e-9 * np.abs(messy.flux).max())

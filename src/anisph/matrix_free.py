@@ -77,7 +77,7 @@ class TwoStepOperator(spla.LinearOperator):
         if compiled.enabled():
             pairs = geo.pairs
             return compiled.two_step_apply(
-                pairs.indptr, pairs.j, geo.gradient_weights, self._stacked(), self._s_pairs(), x, self._work, self._reach
+                pairs.indptr, pairs.j, geo.gradient_weights, self._stacked(), self._s_pairs(), x, self._work, pairs.bandwidth
             )
         G, D, S = self._matrices
         g = (G @ x).reshape(geo.n, geo.dim)
@@ -90,11 +90,6 @@ class TwoStepOperator(spla.LinearOperator):
     def _work(self) -> NDArray[np.float64]:
         # The gradient of the product, kept between products (one less fresh (N, d) array each).
         return np.empty((self.geometry.n, self.geometry.dim))
-
-    @cached_property
-    def _reach(self) -> int:
-        pairs = self.geometry.pairs
-        return compiled.bandwidth(pairs.indptr, pairs.j)
 
     @cached_property
     def _matrices(self) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix | None]:

@@ -99,6 +99,17 @@ class Pairs:
         return out
 
     @cached_property
+    def bandwidth(self) -> int:
+        """max |J - I| over the pairs (0 without pairs): how far apart in index neighbours are."""
+        if compiled.enabled():
+            return compiled.bandwidth(self.indptr, self.j)
+        top = 0
+        for blk in pair_blocks(len(self)):
+            if blk.stop > blk.start:
+                top = max(top, int(np.abs(self.j[blk].astype(np.int64) - self.i[blk]).max()))
+        return top
+
+    @cached_property
     def x(self) -> NDArray[np.float64]:
         self._fill_offsets()
         return self.__dict__["x"]

@@ -21,6 +21,7 @@ System rows (METHOD §6):
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -31,6 +32,7 @@ from numpy.typing import NDArray
 
 from . import compiled
 from .assembly import with_identity_rows
+from .exceptions import AnisphWarning
 from .neumann import NEUMANN_ROWS
 from .neumann import neumann_rows as neumann_rows_of
 from .cloud import DEFAULT_ETA
@@ -41,6 +43,10 @@ from .solution import Solution
 from .matrix_free import SystemOperator
 from .solvers import DIRECT_MAX_NNZ, FILTER_THETA, filtered_matrix, solve_linear
 from .sph import GRADIENT_WEIGHTS, Geometry
+
+ORDER_CHECK_MIN = 50_000
+"""From this many particles solve() warns when the cloud is not in spatial order (neighbours more
+than N / 4 apart in index, as in a shuffled cloud; raster and lattice orders stay far below)."""
 
 DEFAULT_GRADIENT = "quadratic"
 """The <grad p> of the correction terms and Neumann rows in :func:`solve` (see its ``gradient``)."""
@@ -182,6 +188,15 @@ def solve(
     pairs = geometry.pairs
     timings["pairs"] = time.perf_counter() - t0
     say(f"pairs: {len(pairs)} ordered pairs in {timings['pairs']:.2f} s")
+    n = problem.cloud.n
+    if n >= ORDER_CHECK_MIN and pairs.bandwidth > n // 4:
+        warnings.warn(
+            f"cloud: neighbours are up to {pairs.bandwidth} indices apart among {n} particles; the particles "
+            "are not in spatial order, which makes large solves ~3x slower (1e6 particles: 87 s instead of 27 s). "
+            "Reorder them with cloud.spatially_sorted() (anisph.cloud.spatial_order).",
+            AnisphWarning,
+            stacklevel=2,
+        )
 
     t0 = time.perf_counter()
     scheme_info: dict[str, Any] = {}
@@ -230,6 +245,7 @@ def solve(
         "n": problem.cloud.n,
         "dim": problem.cloud.dim,
         "pairs": len(pairs),
+        "bandwidth": pairs.bandwidth,
         "nnz": int(nnz),
         "matrix_free": unassembled,
         "flux_method": flux,
