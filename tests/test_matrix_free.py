@@ -157,7 +157,7 @@ def test_system_operator_equals_system_matrix(path: str) -> None:
     problem = mixed_problem(cloud)
     geo = Geometry(cloud, 2.0, "cubic", "quadratic")
     L = lukyanov_vuik.operator(geo, problem.mobility)
-    R, _ = neumann_rows(problem, geo, "quadratic", flux_operator(geo, problem.mobility_values, "quadratic"))
+    R, _ = neumann_rows(problem, geo, "quadratic")
     A, _ = system(problem, L.tocsr(), R)
     op = SystemOperator(problem, L, R)
     p = np.random.default_rng(1).standard_normal(cloud.n)

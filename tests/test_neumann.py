@@ -95,3 +95,23 @@ def test_unknown_rows_method():
         neumann_rows(problem, anisph.Geometry(cloud), "upwind")
     with pytest.raises(ValueError, match="neumann_rows must be one of"):
         anisph.solve(problem, neumann_rows="upwind")
+
+
+@pytest.mark.parametrize("method", ["quadratic", "sph"])
+def test_flux_rows_are_the_normal_flux_of_the_flux_operator(method):
+    from anisph.neumann import flux_rows
+    from anisph.solve import flux_operator
+
+    cloud = anisph.jitter(anisph.lattice((15, 14)), 0.2, seed=2)
+    problem = problem_on(cloud, M_ANISO, cloud.boundary & (cloud.points[:, 0] == 1.0))
+    geo = anisph.Geometry(cloud, 2.0, "cubic", "quadratic")
+    R = flux_rows(problem, geo, method)
+    rows = np.flatnonzero(problem.neumann_mask)
+    F = flux_operator(geo, problem.mobility_values, method).toarray().reshape(cloud.n, 2, cloud.n)
+    want = np.einsum("ka,kaj->kj", cloud.normals[rows], F[rows])
+    np.testing.assert_allclose(R.toarray(), want, atol=1e-12 * np.abs(want).max())
+    # The rows annihilate constants and give -(M grad p) . n exactly for linear p.
+    c = np.array([0.7, -1.3])
+    np.testing.assert_allclose(R @ np.ones(cloud.n), 0.0, atol=1e-10)
+    np.testing.assert_allclose(R @ (cloud.points @ c), -cloud.normals[rows] @ (M_ANISO.evaluate(cloud.points[:1])[0] @ c),
+                               atol=1e-9)

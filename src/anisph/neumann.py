@@ -35,15 +35,27 @@ POSITIVE_MAX_RADIUS = 8.0
 """Largest candidate radius of a positive Neumann stencil, in units of dx."""
 
 
-def flux_rows(flux_operator: sp.csr_matrix, problem: Problem) -> sp.csr_matrix:
-    """R = (n_I^T F_I) over the Neumann particles I, (n_N, N): R p = -(M grad p) . n with the operator's gradient."""
+def flux_rows(problem: Problem, geometry: Geometry, method: str) -> sp.csr_matrix:
+    """R = (n_I^T F_I) over the Neumann particles I, (n_N, N): (R p)_I = sum_J (-M_I n_I) . w_IJ (p_J - p_I) = -(M <grad p>)_I . n_I.
+
+    Built from the pairs of the Neumann particles only, with the gradient weights w of ``method``
+    ("quadratic" or "sph"): the flux operator F of the whole cloud is not needed.
+    """
     n = problem.cloud.n
-    d = problem.cloud.dim
     rows = np.flatnonzero(problem.neumann_mask)
-    normals = problem.cloud.normals[rows]
-    cols = rows[:, None] * d + np.arange(d)[None, :]
-    select = sp.csr_matrix((normals.ravel(), cols.ravel(), np.arange(0, d * len(rows) + 1, d)), shape=(len(rows), n * d))
-    return sp.csr_matrix(select @ flux_operator)
+    pairs = geometry.pairs
+    weights = geometry.gradient_weights_for(method)
+    # a_I = -M_I n_I (M symmetric); the pair coefficient is a_I . w_IJ.
+    a = -np.einsum("kab,kb->ka", problem.mobility_values[rows], problem.cloud.normals[rows])
+    counts = pairs.counts[rows]
+    owner = np.repeat(np.arange(len(rows)), counts)
+    pos = np.arange(owner.size) + np.repeat(pairs.indptr[rows] - np.cumsum(counts) + counts, counts)
+    coeff = np.einsum("pa,pa->p", weights[pos], a[owner])
+    diag = -np.bincount(owner, weights=coeff, minlength=len(rows))
+    R = sp.csr_matrix((np.append(coeff, diag), (np.append(owner, np.arange(len(rows))), np.append(pairs.j[pos], rows))),
+                      shape=(len(rows), n))
+    R.sum_duplicates()
+    return R
 
 
 def positive_rows(
@@ -109,15 +121,11 @@ def positive_rows(
     return matrix, {"neumann_rows": "positive", "neumann_radius_counts": radius_counts, "neumann_fallback": fallback}
 
 
-def neumann_rows(
-    problem: Problem, geometry: Geometry, method: str, flux_operator: sp.csr_matrix | None = None
-) -> tuple[sp.csr_matrix, dict[str, Any]]:
+def neumann_rows(problem: Problem, geometry: Geometry, method: str) -> tuple[sp.csr_matrix, dict[str, Any]]:
     """The Neumann rows R (n_N, N) with R p ~ q_N by ``method`` ("quadratic", "sph" or "positive")."""
     if method not in NEUMANN_ROWS:
         raise ValueError(f"neumann_rows must be one of {', '.join(NEUMANN_ROWS)}, got {method!r}")
     if method == "positive":
         return positive_rows(problem, geometry)
-    if flux_operator is None:
-        raise ValueError(f"neumann_rows={method!r} needs the flux operator of that gradient")
-    return flux_rows(flux_operator, problem), {"neumann_rows": method}
+    return flux_rows(problem, geometry, method), {"neumann_rows": method}
 

@@ -210,15 +210,9 @@ def solve(
     say(f"assembly ({scheme}): {form} in {timings['assembly']:.2f} s")
 
     t0 = time.perf_counter()
-    F: sp.csr_matrix | None = None
     R = None
     if problem.neumann_mask.any():
-        rows_flux = None
-        if rows_method != "positive":
-            rows_flux = flux_operator(geometry, problem.mobility_values, rows_method)
-            if rows_method == flux:
-                F = rows_flux
-        R, neumann_info = neumann_rows_of(problem, geometry, rows_method, rows_flux)
+        R, neumann_info = neumann_rows_of(problem, geometry, rows_method)
         scheme_info.update(neumann_info)
     b = rhs(problem)
     if unassembled:
@@ -269,12 +263,12 @@ def solve(
 
     t0 = time.perf_counter()
     mobility = problem.mobility_values
-    if F is None:
+    if compiled.enabled():
         u = flux_values(geometry, mobility, p, flux)
         flux_matrix: sp.csr_matrix | Callable[[], sp.csr_matrix] = lambda: flux_operator(geometry, mobility, flux)
     else:
-        u = (F @ p).reshape(problem.cloud.n, problem.cloud.dim)
-        flux_matrix = F
+        flux_matrix = flux_operator(geometry, mobility, flux)
+        u = (flux_matrix @ p).reshape(problem.cloud.n, problem.cloud.dim)
     matrix: sp.csr_matrix | Callable[[], sp.csr_matrix] = A
     if unassembled:
         matrix = lambda: system(problem, L.tocsr(), R, overwrite=True)[0]
