@@ -99,6 +99,24 @@ def test_symmetric_inverse_matches_lapack(k: int) -> None:
     np.testing.assert_array_equal(ratio, [0.0, 0.0])
 
 
+@pytest.mark.parametrize("d", [1, 2, 3])
+def test_small_inverse_matches_batched_inverse(d: int) -> None:
+    from anisph.sph import batched_inverse
+
+    rng = np.random.default_rng(d)
+    c = rng.standard_normal((300, d, d))
+    c[:5] = 0.0  # singular: NaN inverse, rcond 0
+    if d > 1:
+        c[5] = np.outer(np.arange(1.0, d + 1), np.ones(d))  # rank one
+    inv, rcond = compiled.small_inverse(c)
+    want, want_rcond = batched_inverse(c)
+    good = want_rcond > 0
+    np.testing.assert_allclose(rcond, want_rcond, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(inv[good], want[good], rtol=1e-10, atol=1e-12)
+    assert np.isnan(inv[~good]).all() and not good[:5].any()
+    np.testing.assert_allclose(inv[good] @ c[good], np.broadcast_to(np.eye(d), (good.sum(), d, d)), atol=1e-8)
+
+
 def test_least_squares_degenerate_still_refused() -> None:
     # A single line of particles in 2D: no quadratic fit in the normal direction.
     cloud = anisph.ParticleCloud(np.column_stack([np.linspace(0, 1, 20), np.zeros(20)]), spacing=1 / 19)

@@ -149,6 +149,15 @@ def symmetric_inverse(matrices: NDArray[np.float64]) -> tuple[NDArray[np.float64
     return _symmetric_inverse(np.ascontiguousarray(matrices, dtype=np.float64))
 
 
+def small_inverse(c: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Inverses and reciprocal 1-norm condition numbers of a stack of (d, d) matrices, d <= 3, (N, d, d) and (N,).
+
+    The closed-form adjugate / determinant of :func:`anisph.sph.batched_inverse`, one matrix at a
+    time (no stack-sized temporaries): singular matrices get rcond = 0 and a NaN inverse.
+    """
+    return _small_inverse(np.ascontiguousarray(c, dtype=np.float64))
+
+
 def gradient_weights(
     indptr: NDArray[np.int64], j: NDArray[np.integer], points: NDArray[np.float64], volumes: NDArray[np.float64],
     h: float, kernel: tuple[int, float, float], method: str, inverse: NDArray[np.float64],
@@ -646,6 +655,57 @@ if numba is not None:
             return v[0] * b[r, 0] + v[1] * b[r, 1] + v[2] * b[r, 2]
         return v[0] * b[r, 0]
 
+
+
+    @_jit
+    def _small_inverse(c):  # pragma: no cover - compiled
+        n, d = c.shape[0], c.shape[1]
+        inv = np.empty_like(c)
+        rcond = np.zeros(n)
+        for i in numba.prange(n):
+            a = c[i]
+            out = inv[i]
+            if d == 1:
+                det = a[0, 0]
+                out[0, 0] = 1.0
+            elif d == 2:
+                det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+                out[0, 0] = a[1, 1]
+                out[1, 1] = a[0, 0]
+                out[0, 1] = -a[0, 1]
+                out[1, 0] = -a[1, 0]
+            else:
+                out[0, 0] = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
+                out[0, 1] = a[0, 2] * a[2, 1] - a[0, 1] * a[2, 2]
+                out[0, 2] = a[0, 1] * a[1, 2] - a[0, 2] * a[1, 1]
+                out[1, 0] = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
+                out[1, 1] = a[0, 0] * a[2, 2] - a[0, 2] * a[2, 0]
+                out[1, 2] = a[0, 2] * a[1, 0] - a[0, 0] * a[1, 2]
+                out[2, 0] = a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]
+                out[2, 1] = a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]
+                out[2, 2] = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+                det = a[0, 0] * out[0, 0] + a[0, 1] * out[1, 0] + a[0, 2] * out[2, 0]
+            if det == 0.0:
+                for p in range(d):
+                    for q in range(d):
+                        out[p, q] = np.nan
+                continue
+            for p in range(d):
+                for q in range(d):
+                    out[p, q] /= det
+            norm = 0.0
+            inorm = 0.0
+            for q in range(d):
+                col = 0.0
+                icol = 0.0
+                for p in range(d):
+                    col += abs(a[p, q])
+                    icol += abs(out[p, q])
+                norm = max(norm, col)
+                inorm = max(inorm, icol)
+            if norm > 0.0:
+                rcond[i] = 1.0 / (norm * inorm)
+        return inv, rcond
 
     @numba.njit(cache=True, inline="always")
     def _jacobi_inverse(a, v, out):  # pragma: no cover - compiled

@@ -233,7 +233,7 @@ class Geometry:
     @cached_property
     def correction_inverse(self) -> NDArray[np.float64]:
         """C_I^{-1}, (N, d, d); raises ValueError for particles with rcond(C_I) < RCOND_MIN."""
-        inv, rcond = batched_inverse(self.correction)
+        inv, rcond = compiled.small_inverse(self.correction) if compiled.enabled() else batched_inverse(self.correction)
         bad = np.flatnonzero(~(rcond >= RCOND_MIN))
         if bad.size:
             k = int(bad[0])

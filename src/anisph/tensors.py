@@ -184,7 +184,12 @@ class TensorField:
     def split(self, points: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Spherical/deviatoric split M = m I + M^D with m = tr M / d, tr M^D = 0: returns (m (N,), M^D (N, d, d))."""
         m_full = self.evaluate(points)
-        d = m_full.shape[1]
+        n, d = m_full.shape[0], m_full.shape[1]
+        if self.is_constant:
+            # One tensor broadcast to every particle: split it once (read-only views, as evaluate's).
+            t = m_full[0]
+            m0 = np.trace(t) / d
+            return np.full(n, m0), np.broadcast_to(t - m0 * np.eye(d), (n, d, d))
         m = np.trace(m_full, axis1=1, axis2=2) / d
         dev = m_full - m[:, None, None] * np.eye(d)[None]
         return m, dev
