@@ -1,8 +1,9 @@
 """Matrix-free operators: the two-step product S + D blockdiag(T) G on the pair list, and the system around it.
 
 Assembled, the Lukyanov-Vuik operator L = L^S + D blockdiag(M^D) G has the 4h stencil of a product
-of two 2h stencils: ~170 nonzeros per row in 2D at eta = 2 (2.2 KB per particle), ~25x the pair
-search's time to lay out at 1e6 particles. Applied, it is two passes over the pair list that the
+of two 2h stencils: ~170 nonzeros per row in 2D at eta = 2 (2.2 KB per particle); from scratch at
+1e6 particles it takes 12.9x the bare pair search to assemble, against 3.3x to make it ready to
+apply (jitter 0.3, benchmarks/README.md). Applied, it is two passes over the pair list that the
 geometry holds anyway: g = G p, q_I = T_I g_I, then y = D q + S p.
 
 The AMG preconditioner needs a matrix; :meth:`TwoStepOperator.compact` gives the part of L on the
