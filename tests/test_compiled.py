@@ -100,7 +100,7 @@ def test_symmetric_inverse_matches_lapack(k: int) -> None:
 
 
 @pytest.mark.parametrize("d", [1, 2, 3])
-def test_small_inverse_matches_batched_inverse(d: int) -> None:
+def test_small_inverse_matches_batched_inverse(d: int, numpy_path) -> None:
     from anisph.sph import batched_inverse
 
     rng = np.random.default_rng(d)
@@ -108,8 +108,9 @@ def test_small_inverse_matches_batched_inverse(d: int) -> None:
     c[:5] = 0.0  # singular: NaN inverse, rcond 0
     if d > 1:
         c[5] = np.outer(np.arange(1.0, d + 1), np.ones(d))  # rank one
-    inv, rcond = compiled.small_inverse(c)
-    want, want_rcond = batched_inverse(c)
+    inv, rcond = batched_inverse(c)
+    with numpy_path:
+        want, want_rcond = batched_inverse(c)
     good = want_rcond > 0
     np.testing.assert_allclose(rcond, want_rcond, rtol=1e-12, atol=0)
     np.testing.assert_allclose(inv[good], want[good], rtol=1e-10, atol=1e-12)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 import anisph
 from anisph import compiled
@@ -171,9 +170,14 @@ def test_flux_values_equal_flux_operator(path: str) -> None:
     geo = Geometry(cloud, 2.0, "cubic", "quadratic")
     M = anisph.TensorField(func=variable_tensors).evaluate(cloud.points)
     p = np.sin(cloud.points[:, 0]) + cloud.points[:, 1] ** 2
+    i, j = geo.pairs.i, geo.pairs.j
     for method in ("quadratic", "sph"):
-        ref = (flux_operator(geo, M, method) @ p).reshape(cloud.n, 2)
+        # u_I = -M_I sum_J w_IJ (p_J - p_I), summed pair by pair.
+        grad = np.zeros((cloud.n, 2))
+        np.add.at(grad, i, geo.gradient_weights_for(method) * (p[j] - p[i])[:, None])
+        ref = -np.einsum("nab,nb->na", M, grad)
         np.testing.assert_allclose(flux_values(geo, M, p, method), ref, atol=1e-12 * np.abs(ref).max())
+        np.testing.assert_allclose((flux_operator(geo, M, method) @ p).reshape(cloud.n, 2), ref, atol=1e-12 * np.abs(ref).max())
 
 
 @pytest.mark.parametrize("case", ["dirichlet", "mixed", "pure"])
@@ -251,4 +255,3 @@ def test_errors() -> None:
         solve_linear(A, b, preconditioner=sp.eye(3, format="csr"))
     with pytest.raises(TypeError, match="A must be a sparse matrix or a LinearOperator"):
         solve_linear(np.eye(3), np.ones(3))
-    assert isinstance(A, spla.LinearOperator)

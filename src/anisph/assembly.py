@@ -94,6 +94,16 @@ def row_sums(pairs: Pairs, values: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
+def row_positions(indptr: NDArray[np.integer], rows: NDArray[np.integer]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """``(k, pos)`` over the entries of the CSR rows ``rows``: positions pos in the data arrays, k = index in ``rows``."""
+    starts = np.asarray(indptr[rows], dtype=np.int64)
+    counts = np.asarray(indptr[np.asarray(rows) + 1], dtype=np.int64) - starts
+    k = np.repeat(np.arange(len(starts)), counts)
+    # Run k covers starts[k] .. starts[k] + counts[k] - 1.
+    pos = np.arange(len(k), dtype=np.int64) + np.repeat(starts - np.cumsum(counts) + counts, counts)
+    return k, pos
+
+
 def with_identity_rows(
     A: sp.spmatrix,
     rows: NDArray[np.bool_],
@@ -115,11 +125,8 @@ def with_identity_rows(
     if scale != 1.0:
         A.data *= scale
     special = np.flatnonzero(rows | ~keep)
-    starts = A.indptr[special]
-    counts = A.indptr[special + 1] - starts
-    owner = np.repeat(special, counts)
-    # Positions of the replaced rows' entries: run k covers starts[k] .. starts[k] + counts[k] - 1.
-    pos = np.arange(len(owner), dtype=np.int64) + np.repeat(starts - np.cumsum(counts) + counts, counts)
+    local, pos = row_positions(A.indptr, special)
+    owner = special[local]
     A.data[pos] = 0.0
     diagonal = pos[(A.indices[pos] == owner) & rows[owner]]
     A.data[diagonal] = 1.0

@@ -86,7 +86,7 @@ def two_step_product(
 
     (G p)_I = sum_J w_IJ (p_J - p_I) and (D q)_I = sum_K w_IK . (q_K - q_I) with the (P, d) pair
     weights ``weights``; T is ``tensors`` (N, d, d), or (1, d, d) for a constant tensor;
-    (S p)_I = sum_J s_IJ (p_J - p_I) with ``s_pairs`` (P,). The pairs are grouped by row
+    (S p)_I = sum_J s_IJ (p_J - p_I) with ``s_pairs`` (P,), or empty for S = 0. The pairs are grouped by row
     (``indptr``, columns ``j``); the diagonals -sum_J are implicit, so neither G, D nor H is laid
     out. Gustavson's row-by-row product with a position map per chunk of rows, in parallel;
     entry (I, J) sums (T_K^T w_IK) . w_KJ over K, with T_K^T w_IK formed once per (I, K). Column
@@ -94,7 +94,7 @@ def two_step_product(
     """
     n = len(indptr) - 1
     w_diag = -_row_sums(indptr, weights)
-    s_diag = -_row_sums(indptr, s_pairs[:, None])[:, 0]
+    s_diag = _difference_diagonal(indptr, s_pairs)
     bounds = _chunks(n)
     counts = _two_step_counts(indptr, j, bounds, n)
     out_indptr = np.zeros(n + 1, dtype=np.int64)
@@ -166,11 +166,12 @@ def gradient_weights(
     "quadratic" V_J W_IJ / h (A_I^{-1} phi_IJ)[:d] (``inverse``: the first d rows of A_I^{-1}, (N, d, k),
     :func:`least_squares_inverse_rows`)."""
     code, sw, sf = kernel
-    inv = np.ascontiguousarray(inverse)
     pts = np.ascontiguousarray(points)
     if method == "sph":
-        return _sph_weights(indptr, j, pts, volumes, float(h), code, sf, inv)
-    return _lsq_weights(indptr, j, pts, volumes, float(h), code, sw, inv)
+        rows, factor = np.ascontiguousarray(np.swapaxes(inverse, 1, 2)), sf
+    else:
+        rows, factor = np.ascontiguousarray(inverse), sw / h
+    return _gradient_weights(indptr, j, pts, volumes, float(h), code, float(factor), method == "quadratic", rows)
 
 
 def spherical_pairs(
@@ -264,6 +265,13 @@ def filtered_csr(
     return out_indptr, out_indices, out_data
 
 
+def _difference_diagonal(indptr: NDArray[np.int64], s_pairs: NDArray[np.float64]) -> NDArray[np.float64]:
+    """-sum_J s_IJ per row, (N,); zeros for an empty ``s_pairs`` (S = 0)."""
+    if len(s_pairs) == 0:
+        return np.zeros(len(indptr) - 1)
+    return -_row_sums(indptr, s_pairs[:, None])[:, 0]
+
+
 def two_step_apply(
     indptr: NDArray[np.int64],
     j: NDArray[np.integer],
@@ -330,7 +338,7 @@ def two_step_compact(
     """
     n = len(indptr) - 1
     w_diag = -_row_sums(indptr, weights)
-    s_diag = -_row_sums(indptr, s_pairs[:, None])[:, 0] if len(s_pairs) else np.zeros(n)
+    s_diag = _difference_diagonal(indptr, s_pairs)
     out_indptr = indptr + np.arange(n + 1, dtype=np.int64)
     out_indices = np.empty(out_indptr[-1], dtype=j.dtype)
     out_data = np.empty(out_indptr[-1])
@@ -505,30 +513,47 @@ if numba is not None:
                         else:
                             out_data[p] += v
                 # Every column of S (the pairs of I and I) is a column of D H: its row holds K = I.
-                for q in range(indptr[i], indptr[i + 1]):
-                    out_data[pos[j[q]]] += s_pairs[q]
+                if len(s_pairs) > 0:
+                    for q in range(indptr[i], indptr[i + 1]):
+                        out_data[pos[j[q]]] += s_pairs[q]
                 out_data[pos[i]] += s_diag[i]
 
 
+    @numba.njit(cache=True, inline="always")
+    def _row_tensor_gradient(indptr, j, w, t, p, r, g, out, row):  # pragma: no cover - compiled
+        """out[row] = T_r sum_J w_rJ (p_J - p_r) for particle r; g (d,) is scratch."""
+        dim = w.shape[1]
+        for k in range(dim):
+            g[k] = 0.0
+        pr = p[r]
+        for e in range(indptr[r], indptr[r + 1]):
+            dp = p[j[e]] - pr
+            for k in range(dim):
+                g[k] += w[e, k] * dp
+        tr = 0 if t.shape[0] == 1 else np.int64(r)
+        for k in range(dim):
+            acc = 0.0
+            for m in range(dim):
+                acc += t[tr, k, m] * g[m]
+            out[row, k] = acc
+
+    @numba.njit(cache=True, inline="always")
+    def _row_divergence(indptr, j, w, q, lo, s_pairs, p, i):  # pragma: no cover - compiled
+        """sum_K w_iK . (q_K - q_i) + sum_J s_iJ (p_J - p_i), with q of particle K in row K - lo."""
+        acc = 0.0
+        pi = p[i]
+        for e in range(indptr[i], indptr[i + 1]):
+            kk = j[e]
+            for k in range(w.shape[1]):
+                acc += w[e, k] * (q[kk - lo, k] - q[i - lo, k])
+            if len(s_pairs) > 0:
+                acc += s_pairs[e] * (p[kk] - pi)
+        return acc
+
     @_jit
     def _tensor_gradient(indptr, j, w, t, p, out):  # pragma: no cover - compiled
-        n = len(indptr) - 1
-        dim = w.shape[1]
-        constant = t.shape[0] == 1
-        for i in numba.prange(n):
-            g = np.zeros(dim)
-            pi = p[i]
-            for q in range(indptr[i], indptr[i + 1]):
-                dp = p[j[q]] - pi
-                for a in range(dim):
-                    g[a] += w[q, a] * dp
-            ti = 0 if constant else np.int64(i)
-            for a in range(dim):
-                acc = 0.0
-                for b in range(dim):
-                    acc += t[ti, a, b] * g[b]
-                out[i, a] = acc
-
+        for i in numba.prange(len(indptr) - 1):
+            _row_tensor_gradient(indptr, j, w, t, p, i, np.empty(w.shape[1]), out, i)
 
     @_jit
     def _bandwidth(indptr, j):  # pragma: no cover - compiled
@@ -544,58 +569,24 @@ if numba is not None:
         # neighbours' q are all known by then; its pairs were read `reach` rows earlier and are
         # still in cache, so the pair weights stream from memory once per product, not twice.
         n = len(indptr) - 1
-        dim = w.shape[1]
-        constant = t.shape[0] == 1
-        with_s = len(s_pairs) > 0
         for c in numba.prange(len(bounds) - 1):
             a = bounds[c]
             b = bounds[c + 1]
             lo = max(a - reach, 0)
             hi = min(b + reach, n)
-            q = np.empty((hi - lo, dim))
-            g = np.empty(dim)
+            q = np.empty((hi - lo, w.shape[1]))
+            g = np.empty(w.shape[1])
             for r in range(lo, hi + reach):
                 if r < hi:
-                    for k in range(dim):
-                        g[k] = 0.0
-                    pr = p[r]
-                    for e in range(indptr[r], indptr[r + 1]):
-                        dp = p[j[e]] - pr
-                        for k in range(dim):
-                            g[k] += w[e, k] * dp
-                    tr = 0 if constant else np.int64(r)
-                    for k in range(dim):
-                        acc = 0.0
-                        for m in range(dim):
-                            acc += t[tr, k, m] * g[m]
-                        q[r - lo, k] = acc
+                    _row_tensor_gradient(indptr, j, w, t, p, r, g, q, r - lo)
                 i = r - reach
                 if a <= i < b:
-                    acc = 0.0
-                    pi = p[i]
-                    for e in range(indptr[i], indptr[i + 1]):
-                        kk = j[e]
-                        for k in range(dim):
-                            acc += w[e, k] * (q[kk - lo, k] - q[i - lo, k])
-                        if with_s:
-                            acc += s_pairs[e] * (p[kk] - pi)
-                    out[i] = acc
+                    out[i] = _row_divergence(indptr, j, w, q, lo, s_pairs, p, i)
 
     @_jit
     def _divergence_plus(indptr, j, w, v, s_pairs, p, out):  # pragma: no cover - compiled
-        n = len(indptr) - 1
-        dim = w.shape[1]
-        with_s = len(s_pairs) > 0
-        for i in numba.prange(n):
-            acc = 0.0
-            pi = p[i]
-            for q in range(indptr[i], indptr[i + 1]):
-                k = j[q]
-                for a in range(dim):
-                    acc += w[q, a] * (v[k, a] - v[i, a])
-                if with_s:
-                    acc += s_pairs[q] * (p[k] - pi)
-            out[i] = acc
+        for i in numba.prange(len(indptr) - 1):
+            out[i] = _row_divergence(indptr, j, w, v, 0, s_pairs, p, i)
 
     @_jit
     def _compact_fill(indptr, j, w, w_diag, t, s_pairs, s_diag, bounds, out_indptr, out_indices, out_data):  # pragma: no cover - compiled
@@ -850,9 +841,11 @@ if numba is not None:
         return gamma, first
 
     @_jit
-    def _lsq_weights(indptr, j, pts, vol, h, code, sw, inverse):  # pragma: no cover - compiled
+    def _gradient_weights(indptr, j, pts, vol, h, code, factor, quadratic, rows):  # pragma: no cover - compiled
+        # w_IJ = factor V_J K(r_IJ) rows_I phi_IJ: K = W and phi the monomials (quadratic), or
+        # K = F and phi = x_IJ (sph, rows = C_I^{-T}).
         n, dim = pts.shape
-        k = inverse.shape[2]
+        k = rows.shape[2]
         out = np.empty((len(j), dim))
         for i in numba.prange(n):
             x = np.empty(dim)
@@ -860,30 +853,17 @@ if numba is not None:
             for e in range(indptr[i], indptr[i + 1]):
                 b = j[e]
                 r = _offset(pts, i, b, x)
-                scale = vol[b] * (sw * _shape(r / h, code, dim)[0]) / h
-                _monomials(x, h, phi, dim)
+                value, dfz = _shape(r / h, code, dim)
+                scale = vol[b] * factor * (value if quadratic else dfz)
+                if quadratic:
+                    _monomials(x, h, phi, dim)
+                else:
+                    phi[:] = x
                 for a in range(dim):
                     v = 0.0
                     for m in range(k):
-                        v += inverse[i, a, m] * phi[m]
+                        v += rows[i, a, m] * phi[m]
                     out[e, a] = scale * v
-        return out
-
-    @_jit
-    def _sph_weights(indptr, j, pts, vol, h, code, sf, cinv):  # pragma: no cover - compiled
-        n, dim = pts.shape
-        out = np.empty((len(j), dim))
-        for i in numba.prange(n):
-            x = np.empty(dim)
-            for e in range(indptr[i], indptr[i + 1]):
-                b = j[e]
-                r = _offset(pts, i, b, x)
-                vf = vol[b] * (sf * _shape(r / h, code, dim)[1])
-                for a in range(dim):
-                    v = 0.0
-                    for c in range(dim):
-                        v += cinv[i, c, a] * x[c]
-                    out[e, a] = v * vf
         return out
 
     @_jit

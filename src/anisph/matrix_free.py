@@ -47,8 +47,9 @@ class TwoStepOperator(spla.LinearOperator):
         Pair coefficients s_IJ of a difference stencil S added to the product (the spherical part);
         None means S = 0.
 
-    With numba (:mod:`anisph.compiled`) a product is two parallel passes over the pairs; otherwise
-    scipy multiplies G, D and S, built on first use. :meth:`tocsr` assembles the same operator
+    With numba (:mod:`anisph.compiled`) a product is one parallel sweep over the pairs where
+    neighbours are close in index (:attr:`anisph.neighbours.Pairs.bandwidth`), two passes otherwise;
+    without numba scipy multiplies G, D and S, built on first use. :meth:`tocsr` assembles the same operator
     (:func:`anisph.operators.two_step.two_step_matrix`), :meth:`compact` its 2h part.
     """
 

@@ -25,6 +25,7 @@ import scipy.sparse as sp
 from scipy.optimize import linprog, nnls
 from scipy.spatial import cKDTree
 
+from .assembly import row_positions
 from .exceptions import AnisphWarning
 from .problem import Problem
 from .sph import Geometry
@@ -47,15 +48,11 @@ def flux_rows(problem: Problem, geometry: Geometry, method: str) -> sp.csr_matri
     weights = geometry.gradient_weights_for(method)
     # a_I = -M_I n_I (M symmetric); the pair coefficient is a_I . w_IJ.
     a = -np.einsum("kab,kb->ka", problem.mobility_values[rows], problem.cloud.normals[rows])
-    counts = pairs.counts[rows]
-    owner = np.repeat(np.arange(len(rows)), counts)
-    pos = np.arange(owner.size) + np.repeat(pairs.indptr[rows] - np.cumsum(counts) + counts, counts)
+    owner, pos = row_positions(pairs.indptr, rows)
     coeff = np.einsum("pa,pa->p", weights[pos], a[owner])
     diag = -np.bincount(owner, weights=coeff, minlength=len(rows))
-    R = sp.csr_matrix((np.append(coeff, diag), (np.append(owner, np.arange(len(rows))), np.append(pairs.j[pos], rows))),
-                      shape=(len(rows), n))
-    R.sum_duplicates()
-    return R
+    return sp.csr_matrix((np.append(coeff, diag), (np.append(owner, np.arange(len(rows))), np.append(pairs.j[pos], rows))),
+                         shape=(len(rows), n))
 
 
 def positive_rows(

@@ -263,12 +263,7 @@ def solve(
 
     t0 = time.perf_counter()
     mobility = problem.mobility_values
-    if compiled.enabled():
-        u = flux_values(geometry, mobility, p, flux)
-        flux_matrix: sp.csr_matrix | Callable[[], sp.csr_matrix] = lambda: flux_operator(geometry, mobility, flux)
-    else:
-        flux_matrix = flux_operator(geometry, mobility, flux)
-        u = (flux_matrix @ p).reshape(problem.cloud.n, problem.cloud.dim)
+    u = flux_values(geometry, mobility, p, flux)
     matrix: sp.csr_matrix | Callable[[], sp.csr_matrix] = A
     if unassembled:
         matrix = lambda: system(problem, L.tocsr(), R, overwrite=True)[0]
@@ -276,7 +271,8 @@ def solve(
     timings["total"] = time.perf_counter() - t_start
     info.update(lin)
     info["timings"] = timings
-    return Solution(problem=problem, geometry=geometry, pressure=p, flux=u, matrix=matrix, rhs=b, flux_operator=flux_matrix, info=info)
+    return Solution(problem=problem, geometry=geometry, pressure=p, flux=u, matrix=matrix, rhs=b,
+                    flux_operator=lambda: flux_operator(geometry, mobility, flux), info=info)
 
 
 def _bordered(A: sp.csr_matrix, c: NDArray[np.float64], vol: NDArray[np.float64]) -> sp.csr_matrix:

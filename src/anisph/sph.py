@@ -47,8 +47,11 @@ def _check_eta(eta: float) -> float:
 def batched_inverse(c: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Inverses and reciprocal 1-norm condition numbers of a stack of (d, d) matrices, d <= 3.
 
-    Closed-form adjugate / determinant; singular matrices get rcond = 0 and a NaN inverse.
+    Closed-form adjugate / determinant; singular matrices get rcond = 0 and a NaN inverse. With
+    numba one matrix at a time (:func:`anisph.compiled.small_inverse`, no stack-sized temporaries).
     """
+    if compiled.enabled():
+        return compiled.small_inverse(c)
     d = c.shape[-1]
     if d == 1:
         det = c[:, 0, 0].copy()
@@ -233,7 +236,7 @@ class Geometry:
     @cached_property
     def correction_inverse(self) -> NDArray[np.float64]:
         """C_I^{-1}, (N, d, d); raises ValueError for particles with rcond(C_I) < RCOND_MIN."""
-        inv, rcond = compiled.small_inverse(self.correction) if compiled.enabled() else batched_inverse(self.correction)
+        inv, rcond = batched_inverse(self.correction)
         bad = np.flatnonzero(~(rcond >= RCOND_MIN))
         if bad.size:
             k = int(bad[0])

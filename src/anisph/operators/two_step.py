@@ -45,7 +45,7 @@ def two_step_matrix(
         raise ValueError(f"plus must have shape ({len(pairs)},) (one coefficient per pair), got {np.shape(plus)}")
     weights = geometry.gradient_weights
     if compiled.enabled():
-        s_pairs = np.zeros(len(pairs)) if plus is None else plus
+        s_pairs = np.empty(0) if plus is None else plus
         indptr, indices, data = compiled.two_step_product(pairs.indptr, pairs.j, weights, t.reshape(-1, d, d), s_pairs)
         return sp.csr_matrix((data, indices, indptr), shape=(geometry.n, geometry.n))
     product = geometry.divergence_matrix @ geometry.gradient_shaped(weights, t)
