@@ -20,7 +20,7 @@ def test_the_theory_chapter_has_every_section_of_the_specification():
     assert _labels() == (
         {str(k) for k in range(1, 13)}
         | {f"5.{k}" for k in range(1, 6)}
-        | {f"12.{k}" for k in range(1, 5)}
+        | {f"12.{k}" for k in range(1, 6)}
     )
 
 

@@ -128,12 +128,17 @@ def test_second_order_pressure_for_a_constant_tensor(distribution, alpha_p, alph
     assert result.rates["u"] >= alpha_u
 
 
-def test_a_jittered_layered_medium_stays_in_bounds_and_converges():
+def test_without_the_jump_fit_a_jittered_layered_medium_stays_in_bounds_and_converges():
+    # The series transmissibilities alone (tests/operators/test_jump_fit.py: with the fit).
     case = get_case("layered")
-    result = convergence_study(case, scheme="voronoi", distribution="high", levels=(16, 32, 64))
+    result = convergence_study(
+        case, scheme="voronoi", distribution="high", levels=(16, 32, 64), jump_fit=False
+    )
     assert result.rates["p"] >= 1.0
     for n in (16, 32):
-        solution = anisph.solve(case.problem(level_cloud(case, n, "high")), scheme="voronoi")
+        solution = anisph.solve(
+            case.problem(level_cloud(case, n, "high")), scheme="voronoi", jump_fit=False
+        )
         exact = case.pressure(solution.problem.cloud.points)
         assert solution.pressure.min() >= exact.min() - 1e-12
         assert solution.pressure.max() <= exact.max() + 1e-12

@@ -1,12 +1,14 @@
 """Heterogeneous media with exact solutions: a layered medium and a smooth full-tensor field.
 
 "layered": isotropic m(x) constant in layers x_{k-1} <= x < x_k (default interfaces 1/4, 3/4,
-mobilities 1, 10, 2 — a contrast of 10), and p = p0 - q Phi(x) + c y with Phi(x) = int_0^x ds /
-m(s). Then p is continuous and piecewise linear, the flux u = -m grad p = (q, -m(x) c) has a
-continuous normal component u_x = q across every interface (its tangential component jumps, as it
-physically should) and g = 0. A particle on an interface belongs to the layer on its right. The
-default interfaces lie on the lattice points of every level n divisible by 4, so that the interface
-sits at the same place relative to the particles at every level: kernel-sum schemes then converge at
+mobilities 1, 10, 2 — a contrast of 10), and p = p0 - q Phi(x) + c y + e y^2 + a Psi(x) with
+Phi(x) = int_0^x ds / m(s) and Psi(x) = int_0^x s ds / m(s). Then p is continuous, the flux
+u = -m grad p = (q - a x, -m(x) (c + 2 e y)) has a continuous normal component u_x across every
+interface (its tangential component jumps, as it physically should) and g = -a - 2 e m(x). By
+default e = a = 0: p is piecewise linear and g = 0. A particle on an interface belongs to the layer
+on its right. The default interfaces lie on the lattice points of every level n divisible by 4, so
+that the interface sits at the same place relative to the particles at every level: kernel-sum
+schemes then converge at
 first order in pressure (the jump lies inside the support), and the flux, whose tangential part
 jumps, at about h^(1/2) in L2. Interfaces between lattice points give rates that oscillate with the
 interface's offset from level to level.
@@ -41,6 +43,8 @@ class LayeredCase(Case):
     q : the x-flux, continuous across the layers
     c : the y-slope of p
     p0 : p at x = 0, y = 0
+    e : the coefficient of y^2 in p (source -2 e m(x))
+    a : the coefficient of Psi(x) in p (source -a)
     """
 
     interfaces: tuple[float, ...] = (0.25, 0.75)
@@ -48,6 +52,8 @@ class LayeredCase(Case):
     q: float = 1.0
     c: float = 0.5
     p0: float = 1.0
+    e: float = 0.0
+    a: float = 0.0
 
     name: ClassVar[str] = "layered"
     dim: ClassVar[int] = 2
@@ -78,27 +84,37 @@ class LayeredCase(Case):
         pts = as_points(points, self.dim)
         return np.asarray(self.mobilities)[self._layer(pts[:, 0])]
 
-    def _phi(self, x: Array) -> Array:
+    def _integrals(self, x: Array) -> tuple[Array, Array]:
+        """Phi(x) = int_0^x ds / m(s) and Psi(x) = int_0^x s ds / m(s)."""
         edges = np.concatenate([[0.0], self.interfaces])
         inv_m = 1.0 / np.asarray(self.mobilities)
-        widths = np.diff(np.concatenate([edges, [1.0]]))
-        start = np.concatenate([[0.0], np.cumsum(widths * inv_m)[:-1]])
+        ends = np.concatenate([edges, [1.0]])
+        phi_start = np.concatenate([[0.0], np.cumsum(np.diff(ends) * inv_m)])
+        psi_start = np.concatenate([[0.0], np.cumsum(np.diff(ends**2) * inv_m / 2)])
         k = self._layer(x)
-        return start[k] + (x - edges[k]) * inv_m[k]
+        phi = phi_start[k] + (x - edges[k]) * inv_m[k]
+        psi = psi_start[k] + (x**2 - edges[k] ** 2) * inv_m[k] / 2
+        return phi, psi
 
     def pressure(self, points: Array) -> Array:
         pts = as_points(points, self.dim)
-        return self.p0 - self.q * self._phi(pts[:, 0]) + self.c * pts[:, 1]
+        phi, psi = self._integrals(pts[:, 0])
+        y = pts[:, 1]
+        return self.p0 - self.q * phi + self.c * y + self.e * y**2 + self.a * psi
 
     def gradient(self, points: Array) -> Array:
         pts = as_points(points, self.dim)
-        return np.stack([-self.q / self.scalar_mobility(pts), np.full(len(pts), self.c)], axis=1)
+        x, y = pts[:, 0], pts[:, 1]
+        return np.stack(
+            [(self.a * x - self.q) / self.scalar_mobility(pts), self.c + 2 * self.e * y], axis=1
+        )
 
     def mobility_values(self, points: Array) -> Array:
         return self.scalar_mobility(points)[:, None, None] * np.eye(2)[None]
 
     def source(self, points: Array) -> Array:
-        return np.zeros(as_points(points, self.dim).shape[0])
+        pts = as_points(points, self.dim)
+        return -self.a - 2 * self.e * self.scalar_mobility(pts)
 
 
 @dataclass(frozen=True)

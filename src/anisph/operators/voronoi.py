@@ -31,8 +31,12 @@ so the scheme is exact for linear p, and second order in p, wherever M is a scal
 lattice clouds for tensors diagonal in the lattice axes (cell-centre clouds of reservoir grids: it
 is then TPFA). Where the anisotropy of M varies in direction or ratio, the faces are not
 M-orthogonal and the flux carries an O(1) error in the non-orthogonal part (the inconsistency of
-TPFA on non-K-orthogonal grids); ``info["voronoi"]["anisotropy_defect"]`` measures it. So does a
-jump that cuts a cell obliquely to the flow (a jittered cloud across layers: first order).
+TPFA on non-K-orthogonal grids); ``info["voronoi"]["anisotropy_defect"]`` measures it. A jump that
+cuts a cell obliquely (a jittered cloud across layers) leaves the series transmissibilities first
+order; where the mobility is a function of position, the jump fit (``jump_fit=True``,
+:mod:`anisph.operators.jump_fit`, theory §12.5) changes the transmissibilities next to the located
+jumps, keeping T_IJ = T_JI >= 0, so that the rows are exact for pressures linear on each side of a
+planar jump.
 
 Domains: the clipping mirrors the particles across the faces of the cloud's bounding box (as far
 from each face as its cells reach: every particle at strong anisotropy), so the boundary particles
@@ -52,6 +56,8 @@ from scipy.spatial import Delaunay, cKDTree
 from ..core.progress import Reporter
 from ..core.sph import Geometry
 from ..core.tensors import TensorField
+from .jump_fit import FitSolver
+from .jump_fit import fit as fit_jumps
 from .positive import DIRICHLET, FLUX, BoxBoundary
 
 DEFAULT_SAMPLES = 8
@@ -138,6 +144,10 @@ class Frame:
     lower, upper : (d,) the whole cloud's bounding box, the box the cells are clipped to
     lattice : whether the whole cloud's cells are the boxes of a tensor grid (no triangulation,
         :func:`lattice_cells`)
+    ids, owned : the part's particles' global numbers and those whose rows it owns (the jump
+        fit's equations, :func:`anisph.operators.jump_fit.fit`); None: all, numbered in order
+    fit_solver : solves the jump fit's linear program of the whole cloud from the parts' pieces
+        (None: :func:`anisph.operators.jump_fit.solve_fit` on this part's)
     """
 
     metric: NDArray[np.float64]
@@ -145,6 +155,9 @@ class Frame:
     lower: NDArray[np.float64]
     upper: NDArray[np.float64]
     lattice: bool
+    ids: NDArray[np.int64] | None = None
+    owned: NDArray[np.bool_] | None = None
+    fit_solver: FitSolver | None = None
 
 
 def assemble(
@@ -155,6 +168,7 @@ def assemble(
     samples: int = DEFAULT_SAMPLES,
     frame: Frame | None = None,
     boundary: BoxBoundary | None = None,
+    jump_fit: bool = True,
 ) -> sp.csr_matrix:
     """Voronoi two-point operator: (L p)_I = sum_J T_IJ (p_J - p_I) / V~_I,
     T_IJ = A_IJ k_IJ / |y_IJ| (module docstring).
@@ -196,6 +210,12 @@ def assemble(
         ``boundary``, and on parts of the faces known by values only (condition 0), a patch is a
         two-point flux to the nearest boundary particle, whose value or balance then applies
         (first order: the particle lies off the patch along the face).
+    jump_fit : bool
+        Where the mobility is a function of position and a pair's series integral located a jump:
+        fit the transmissibilities near the jumps so that the rows are exact for pressures
+        linear on each side of a planar jump (:mod:`anisph.operators.jump_fit`; the numbers in
+        ``info["voronoi"]["jump_fit"]``). False: the series transmissibilities (first order
+        where a jump cuts a cell obliquely).
 
     Returns
     -------
@@ -203,6 +223,8 @@ def assemble(
     """
     if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
         raise ValueError(f"samples must be a positive integer, got {samples!r}")
+    if not isinstance(jump_fit, (bool, np.bool_)):
+        raise TypeError(f"jump_fit must be True or False, got {jump_fit!r}")
     cloud = geometry.cloud
     pts = cloud.points
     n, d = pts.shape
@@ -273,7 +295,7 @@ def assemble(
     gap = y[b] - y[a]
     length = np.linalg.norm(gap, axis=1)
     unit = gap / length[:, None]
-    k = _series_mobility(mobility, tensors, pts, a, b, metric, unit, samples)
+    k, cut, several = _series_mobility(mobility, tensors, pts, a, b, metric, unit, samples)
     t = area * k / length
     # Patches of the box face that belong to a cell of a particle off that face: a two-point
     # flux from the particle to the face (height delta, its own mobility along the face's
@@ -283,6 +305,27 @@ def assemble(
     k_patch = np.einsum("pa,pab,pb->p", normal @ metric, tensors[owner], normal @ metric)
     t_patch = p_area * k_patch / height
     kind = _patch_conditions(boundary, pts[target])
+    fitted = None
+    if jump_fit and not np.isnan(cut).all():
+        with_patch = np.zeros(n, dtype=bool)
+        with_patch[owner] = True
+        fitted = fit_jumps(
+            pts,
+            tensors,
+            a,
+            b,
+            t,
+            cut,
+            several,
+            cloud.spacing,
+            cloud.boundary,
+            cloud.boundary & (_patch_conditions(boundary, pts) == DIRICHLET),
+            with_patch,
+            ids=None if frame is None else frame.ids,
+            owned=None if frame is None else frame.owned,
+            solver=None if frame is None else frame.fit_solver,
+        )
+        t = fitted.t
     a = np.concatenate([a, owner])
     b = np.concatenate([b, target])
     area = np.concatenate([area, p_area])
@@ -359,6 +402,25 @@ def assemble(
         if boundary is not None:
             info["boundary_rhs"] = data
         ratio = vol / cloud.volumes
+        smooth = None if method == "lattice" else _uncut(a, b, same_a, same_b, n_faces, n)
+        pair_flux = _flux_operator(
+            a[pair],
+            b[pair],
+            t[pair],
+            area[pair],
+            direction[pair],
+            same_a[pair],
+            same_b[pair],
+            metric,
+            n,
+        )
+        if fitted is not None and fitted.flux is not None:
+            # The fitted faces' fluxes are exact only in their sums over each cell: the
+            # particle flux is the gradient that the effective displacements give.
+            keep = np.repeat(~fitted.fitted, d).astype(np.float64)
+            pair_flux = (sp.diags(keep) @ pair_flux + fitted.flux).tocsr()
+            if smooth is not None:
+                smooth = smooth & ~fitted.fitted
         info.update(
             scheme="voronoi",
             nnz=matrix.nnz,
@@ -366,20 +428,10 @@ def assemble(
             boundary_area=_boundary_areas(a, b, area, direction, n_faces, metric, cloud),
             # On a lattice the face fluxes are second order already (symmetric cells); on
             # scattered cells only first: there the quadratic fit takes over away from jumps.
-            smooth=None if method == "lattice" else _uncut(a, b, same_a, same_b, n_faces, n),
+            smooth=smooth,
             # A patch with a boundary point has a datum in its flux, not a column: the fit of
             # its cell leaves it out (still exact for a constant flux).
-            pair_flux=_flux_operator(
-                a[pair],
-                b[pair],
-                t[pair],
-                area[pair],
-                direction[pair],
-                same_a[pair],
-                same_b[pair],
-                metric,
-                n,
-            ),
+            pair_flux=pair_flux,
             voronoi={
                 "metric": metric.tolist(),
                 "faces": int(n_faces),
@@ -391,6 +443,7 @@ def assemble(
                 "volume_ratio": [float(ratio.min()), float(ratio.max())],
                 "anisotropy_defect": anisotropy_defect(tensors, metric),
                 "series": "integrated" if mobility.is_function else "harmonic",
+                "jump_fit": None if fitted is None else fitted.report,
             },
         )
     return matrix
@@ -1010,22 +1063,25 @@ def _series_mobility(
     metric: NDArray[np.float64],
     unit: NDArray[np.float64],
     samples: int,
-) -> NDArray[np.float64]:
-    """k_IJ = 1 / int_0^1 ds / k(s), k(s) = e^T M~(r_I + s r_IJ) e (module docstring).
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """k_IJ = 1 / int_0^1 ds / k(s), k(s) = e^T M~(r_I + s r_IJ) e (module docstring), where the
+    pair's jump lies (fraction s from I, NaN without one) and whether it has several.
 
-    Per-particle data: the harmonic mean of the ends. A function: ``samples`` intervals, each
-    integrated by the trapezoid rule on 1 / k where k varies by less than JUMP between its ends,
-    and where it jumps, split at the jump, located by bisection to 2^-BISECTIONS of the interval
-    (exact for piecewise-constant media).
+    Per-particle data: the harmonic mean of the ends (no located jumps). A function: ``samples``
+    intervals, each integrated by the trapezoid rule on 1 / k where k varies by less than JUMP
+    between its ends, and where it jumps, split at the jump, located by bisection to
+    2^-BISECTIONS of the interval (exact for piecewise-constant media).
     """
     # e^T S M S e = (S e)^T M (S e): M itself is evaluated, never M~.
     se = unit @ metric
     if not mobility.is_function:
         ka = np.einsum("pa,pab,pb->p", se, tensors[a], se)
         kb = np.einsum("pa,pab,pb->p", se, tensors[b], se)
-        return 2.0 * ka * kb / (ka + kb)
+        return 2.0 * ka * kb / (ka + kb), np.full(len(a), np.nan), np.zeros(len(a), dtype=bool)
     nodes = np.linspace(0.0, 1.0, samples + 1)
     out = np.empty(len(a))
+    where = np.full(len(a), np.nan)
+    several = np.zeros(len(a), dtype=bool)
     step = max(1, _CHUNK // (samples + 1))
     for start in range(0, len(a), step):
         sl = slice(start, start + step)
@@ -1060,5 +1116,8 @@ def _series_mobility(
                 hi = np.where(toward_lo, hi, mid)
             cut = 0.5 * (lo + hi)
             resistance[p_idx, q_idx] = (cut - nodes[q_idx]) / k_lo + (nodes[q_idx + 1] - cut) / k_hi
+            found = np.bincount(p_idx, minlength=count)
+            where[start + p_idx] = cut
+            several[sl] = found > 1
         out[sl] = 1.0 / resistance.sum(axis=1)
-    return out
+    return out, where, several

@@ -43,6 +43,7 @@ from ..core.progress import Reporter, reporter
 from ..core.sph import GRADIENT_WEIGHTS
 from ..operators import AUTO, mfdm, scheme_module, voronoi
 from ..operators.auto import JUMP_RATIO, Medium, coupling, decide
+from ..operators.jump_fit import FitProblem, FitSolver, solve_fit
 from ..system.boundary import rhs, system
 from ..system.box import box_boundary
 from ..system.driver import resolve_options
@@ -258,6 +259,12 @@ def solve(
     ranks.grow(physical(width))
     if frame is not None:
         frame = _with_lattice(ranks, part, frame)
+        frame = dataclasses.replace(
+            frame,
+            ids=np.asarray(ranks.local["index"], dtype=np.int64),
+            owned=ranks.is_owned,
+            fit_solver=_gathered_fit(comm),
+        )
     timings["halo"] = time.perf_counter() - t0
     n_ghosts = ranks.n_local - ranks.n_owned
     say(
@@ -560,6 +567,39 @@ def _frame(ranks: _Ranks, distributed: DistributedProblem, part: Part) -> vorono
         upper=high,
         lattice=False,
     )
+
+
+def _gathered_fit(comm: Any) -> FitSolver:
+    """voronoi's jump fit on the whole cloud: every rank gathers the ranks' equations (each of
+    its own rows) and free pairs (by the particles' input numbers, as the serial cloud numbers
+    them), solves the one problem and takes its pairs' transmissibilities."""
+
+    def solve(
+        problem: FitProblem,
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64], NDArray[np.bool_]]:
+        pieces = comm.allgather(problem)
+        keys = np.vstack([piece.keys for piece in pieces])
+        unique, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+        inverse = inverse.ravel()
+        starts = np.cumsum([0] + [len(piece.keys) for piece in pieces])
+        merged = FitProblem(
+            keys=unique,
+            t0=np.concatenate([piece.t0 for piece in pieces])[first],
+            rows=np.concatenate([piece.rows for piece in pieces]),
+            cols=np.concatenate(
+                [inverse[start + piece.cols] for start, piece in zip(starts, pieces, strict=False)]
+            ),
+            vals=np.concatenate([piece.vals for piece in pieces]),
+            equations=np.concatenate([piece.equations for piece in pieces]),
+            rhs=np.concatenate([piece.rhs for piece in pieces]),
+            scale=np.concatenate([piece.scale for piece in pieces]),
+            dim=problem.dim,
+        )
+        t, equations, residual, kept = solve_fit(merged)
+        mine = inverse[starts[comm.Get_rank()] : starts[comm.Get_rank()] + len(problem.keys)]
+        return t[mine], equations, residual, kept
+
+    return solve
 
 
 def _with_lattice(ranks: _Ranks, part: Part, frame: voronoi.Frame) -> voronoi.Frame:
