@@ -4,8 +4,9 @@ without it, and what it costs.
 - ``convergence``: :func:`anisph.analysis.convergence.convergence_study` of voronoi with
   ``jump_fit`` True and False on the ``layered`` case (piecewise-linear p), at a contrast of 1e6
   (mobilities 1, 1e4, 0.01), with p curved across the jumps (``LayeredCase(a=2)``, source -2) and
-  along them (``LayeredCase(e=1)``, source -2 m(x)), on the lattice and on jitter 0.3: errors of
-  the finest level and the fitted rates over ``--levels``.
+  along them (``LayeredCase(e=1)``, source -2 m(x)), on the lattice and on jitter 0.3: the
+  errors of every level and the fitted rates over ``--levels`` (meaningless where the errors are
+  round-off: the scheme is exact there).
 - ``cost``: ``anisph.solve`` of the layered case on jitter 0.3 with about ``--particles``
   particles, fit and series interleaved ``--repeats`` times in this process: median assembly and
   end-to-end times, the solver's iterations, the fit's rows and pairs.
@@ -52,14 +53,13 @@ def convergence(levels: list[int]) -> list[dict]:
                 result = convergence_study(
                     case, scheme="voronoi", distribution=distribution, levels=levels, jump_fit=fit
                 )
-                last = result.errors[-1]
                 rows.append(
                     {
                         "case": name,
                         "distribution": distribution,
                         "jump_fit": fit,
-                        "e_p": last.e_p,
-                        "e_u": last.e_u,
+                        "e_p": [level.e_p for level in result.errors],
+                        "e_u": [level.e_u for level in result.errors],
                         "alpha_p": result.rates["p"],
                         "alpha_u": result.rates["u"],
                         "seconds": time.perf_counter() - t0,
@@ -68,7 +68,8 @@ def convergence(levels: list[int]) -> list[dict]:
                 r = rows[-1]
                 print(
                     f"{name:<12} {distribution:<8} {'fit' if fit else 'series':<7} "
-                    f"e_p {r['e_p']:9.2e} e_u {r['e_u']:9.2e} "
+                    f"e_p {' '.join(f'{v:8.1e}' for v in r['e_p'])} "
+                    f"e_u {' '.join(f'{v:8.1e}' for v in r['e_u'])} "
                     f"alpha_p {r['alpha_p']:6.2f} alpha_u {r['alpha_u']:6.2f}",
                     flush=True,
                 )

@@ -59,22 +59,20 @@ SAME_MATERIAL = 0.1
 """Two pairs join the same two materials when their ends' tensors agree to this fraction
 (Frobenius norm), in the same or the swapped order."""
 
-FLOOR = 0.1
+FLOOR = 1e-3
 """The fit keeps every transmissibility at least this fraction of its series value: a row whose
-pairs all vanished would have no diagonal."""
+pairs all vanished would have no diagonal. At high contrasts exactness can need pairs cut to
+almost nothing (benchmarks/README.md, "the jump fit")."""
 
-ACTIVE_SETS = 8
-"""Rounds of the least-norm solve, each fixing the pairs that fell below FLOOR."""
+NEWTON = 60
+"""Most semismooth Newton steps of the least-norm solve (:func:`_least_norm`)."""
 
 TIKHONOV = 1e-10
 """Shift of C C^T, relative to its largest diagonal, in the least-norm solve (refined away)."""
 
-REFINEMENTS = 30
-"""Most refinement steps of the least-norm solve with one factorisation."""
-
 REFINED = 1e-15
-"""The refinement stops when the equations' residual is this fraction of their right-hand side
-(or after REFINEMENTS steps, where the equations admit no exact solution)."""
+"""The Newton steps stop when the equations' residual is this fraction of their right-hand
+side."""
 
 DROPS = 8
 """Rounds that drop the rows left inexact from the fit (their pairs keep T0) and fit the rest."""
@@ -149,15 +147,14 @@ def solve_fit(
     """The fit's least change: T_P = T0_P (1 + x_P) with x of least norm subject to
     sum_P a_EP T_P = rhs_E at every equation kept and x_P >= FLOOR - 1.
 
-    x = C^T y, (C C^T) y = r (C the equations scaled by T0 / scale, r the scaled right-hand
-    sides), factorised once per active set and refined (iterated Tikhonov: the least-norm solution,
-    or the least-squares one where the equations admit none); pairs below the floor are fixed at
-    it and the rest solved again (at most ACTIVE_SETS times). Rows whose equations stay inexact
-    are dropped (their pairs keep T0) and the rest solved again (DROPS rounds, the worst DROP of
-    the residual each); a connected group of rows still inexact after them keeps T0 whole. Unique
-    and continuous in the data: the ranks that solve one gathered problem get the serial
-    transmissibilities to round-off. The problem is put in a canonical order (pairs by their ends,
-    equations by number) first.
+    x = max(FLOOR - 1, C^T y) with C x = r (C the equations scaled by T0 / scale, r the scaled
+    right-hand sides), the dual solved by semismooth Newton (:func:`_least_norm`). Rows whose
+    equations stay inexact (none of their solutions has T >= FLOOR T0) are dropped (their pairs
+    keep T0) and the rest solved again (DROPS rounds, the worst DROP of the residual each); a
+    connected group of rows still inexact after them keeps T0 whole. Unique and continuous in the
+    data (a strictly convex problem): the ranks that solve one gathered problem get the serial
+    transmissibilities to round-off. The problem is put in a canonical order (pairs by their
+    ends, equations by number) first.
 
     Returns
     -------
@@ -215,36 +212,56 @@ def _least_norm(
     kept: NDArray[np.bool_],
     movable: NDArray[np.bool_],
 ) -> NDArray[np.float64]:
-    """x of least norm with coeff[kept] x = target[kept], x = 0 off ``movable``, x >= FLOOR - 1
-    (pairs that fall below it fixed there and the rest solved again)."""
+    """x of least norm with coeff[kept] x = target[kept], x = 0 off ``movable``,
+    x >= FLOOR - 1.
+
+    The dual of min |x|^2 / 2 subject to C x = r, x >= l: x(y) = max(l, C^T y) and
+    phi(y) = y . r - |x(y)|^2 / 2 + ... is concave with gradient r - C x(y); semismooth Newton
+    steps (C_F C_F^T) dy = r - C x(y) over the pairs F above the floor, halved until phi rises,
+    until the equations hold to REFINED (or NEWTON steps, where they admit no solution).
+    """
     n_var = coeff.shape[1]
     x = np.zeros(n_var)
-    if not kept.any():
+    if not kept.any() or not movable.any():
         return x
     floor = FLOOR - 1.0
-    rows = coeff[kept]
+    rows = coeff[kept][:, movable].tocsr()
     rhs = target[kept]
-    free = movable.copy()
-    for _ in range(ACTIVE_SETS):
-        part = rows[:, free].tocsc()
-        rest = rhs - rows[:, ~free] @ x[~free]
-        normal = (part @ part.T).tocsc()
-        shift = TIKHONOV * max(float(normal.diagonal().max(initial=0.0)), 1e-300)
-        lu = spla.splu(normal + shift * sp.identity(normal.shape[0], format="csc"))
-        y = np.zeros(normal.shape[0])
-        size = float(np.linalg.norm(rest))
-        for _ in range(REFINEMENTS):
-            step = rest - part @ (part.T @ y)
-            if np.linalg.norm(step) <= REFINED * size:
-                break
-            y += lu.solve(step)
-        x[free] = part.T @ y
-        low = free & (x < floor)
-        if not low.any():
+    size = max(float(np.linalg.norm(rhs)), 1e-300)
+
+    def primal(y: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.maximum(floor, rows.T @ y)
+
+    def dual(y: NDArray[np.float64]) -> float:
+        z = rows.T @ y
+        xy = np.maximum(floor, z)
+        return float(y @ rhs + np.sum(0.5 * xy**2 - xy * z))
+
+    y = np.zeros(rows.shape[0])
+    value = dual(y)
+    for _ in range(NEWTON):
+        xy = primal(y)
+        gradient = rhs - rows @ xy
+        if np.linalg.norm(gradient) <= REFINED * size:
             break
-        x[low] = floor
-        free &= ~low
-    return np.maximum(x, np.where(movable, floor, 0.0))
+        part = rows[:, (rows.T @ y) > floor].tocsc()
+        normal = (part @ part.T).tocsc()
+        shift = TIKHONOV * max(float(normal.diagonal().max(initial=0.0)), 1.0)
+        step = spla.splu(normal + shift * sp.identity(normal.shape[0], format="csc")).solve(
+            gradient
+        )
+        length = 1.0
+        while length > 1e-6:
+            trial = y + length * step
+            trial_value = dual(trial)
+            if trial_value >= value:
+                break
+            length *= 0.5
+        if length <= 1e-6:
+            break
+        y, value = trial, trial_value
+    x[movable] = primal(y)
+    return x
 
 
 def _groups(coeff: sp.csr_matrix, movable: NDArray[np.bool_]) -> NDArray[np.int64]:
