@@ -215,10 +215,10 @@ def _least_norm(
     """x of least norm with coeff[kept] x = target[kept], x = 0 off ``movable``,
     x >= FLOOR - 1.
 
-    The dual of min |x|^2 / 2 subject to C x = r, x >= l: x(y) = max(l, C^T y) and
-    phi(y) = y . r - |x(y)|^2 / 2 + ... is concave with gradient r - C x(y); semismooth Newton
-    steps (C_F C_F^T) dy = r - C x(y) over the pairs F above the floor, halved until phi rises,
-    until the equations hold to REFINED (or NEWTON steps, where they admit no solution).
+    The dual of min |x|^2 / 2 subject to C x = r, x >= l: x(y) = max(l, z), z = C^T y, and
+    phi(y) = y . r + sum_P (x_P^2 / 2 - x_P z_P) is concave with gradient r - C x(y). Semismooth
+    Newton steps (C_F C_F^T) dy = r - C x(y) over the pairs F above the floor, halved until phi
+    rises, until the equations hold to REFINED (or NEWTON steps, where they admit no solution).
     """
     n_var = coeff.shape[1]
     x = np.zeros(n_var)
