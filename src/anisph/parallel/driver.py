@@ -40,15 +40,12 @@ from ..core.cloud import DEFAULT_ETA, ParticleCloud
 from ..core.exceptions import AnisphWarning
 from ..core.kernels import Kernel
 from ..core.progress import Reporter, reporter
-from ..core.sph import GRADIENT_WEIGHTS
 from ..operators import AUTO, mfdm, scheme_module, voronoi
 from ..operators.auto import JUMP_RATIO, Medium, coupling, decide
 from ..operators.jump_fit import FitProblem, FitSolver, solve_fit
-from ..system.boundary import rhs, system
-from ..system.box import box_boundary
+from ..system.assembled import assemble_system, kernel_pairs_needed
 from ..system.driver import resolve_options
 from ..system.flux import blended_flux_operator, flux_values, pair_flux_operator
-from ..system.neumann import neumann_rows as neumann_rows_of
 from ..system.options import Discretisation, SolverOptions
 from ..system.problem import Problem
 from ..system.solvers import DIRECT_MAX_NNZ, FILTER_THETA, SYMMETRY_TOL, filtered_matrix
@@ -620,78 +617,34 @@ def _assemble(
     any_neumann: bool,
     say: Reporter,
 ) -> dict[str, Any]:
-    """The serial driver's assembly on a rank's particles and ghosts: the scheme's operator L,
-    the Neumann rows, the system A and its right-hand side, the row scale of a conservative
-    scheme (:func:`anisph.solve`, before its linear solve)."""
+    """The serial driver's assembly (:func:`anisph.system.assembled.assemble_system`) on a rank's
+    particles and ghosts, with the whole cloud's box and the rank's voronoi frame: the scheme's
+    operator L, the Neumann rows, the system A and its right-hand side, the row scale of a
+    conservative scheme."""
     module = scheme_module(disc.scheme)
     geometry = disc.geometry(local.cloud)
-    kernel_free = (
-        not getattr(module, "KERNEL_PAIRS", True)
-        and disc.flux == "pairs"
-        and (disc.rows == "conservative" or not any_neumann)
-    )
-    pairs = None if kernel_free else geometry.pairs
-    options = dict(disc.options)
+    pairs = geometry.pairs if kernel_pairs_needed(module, disc, any_neumann) else None
+    options: dict[str, Any] = {}
     if frame is not None:
         options["frame"] = frame
     if disc.scheme == "mfdm":
         # Forked LP workers inside an MPI rank: one process per rank instead.
         options.setdefault("processes", 1)
-    # A scheme with boundary points (mfdm, voronoi) takes the problem's boundary on the whole
-    # cloud's box (as the serial driver: not for pair fluxes read from mfdm's matrix).
-    if (
-        getattr(module, "BOUNDARY_POINTS", False)
-        and (disc.flux != "pairs" or getattr(module, "OWN_PAIR_FLUX", False))
-        and "boundary" not in disc.options
-    ):
-        options["boundary"] = box_boundary(local, box)
-    info: dict[str, Any] = {}
-    L = module.assemble(geometry, local.mobility, info=info, progress=say, **options)
-    boundary_rhs = info.pop("boundary_rhs", None)
-    volumes = info.pop("volumes", local.cloud.volumes)
-    own_flux = info.pop("pair_flux", None)
-    own_areas = info.pop("boundary_area", None)
-    own_smooth = info.pop("smooth", None)
-    R = None
-    if local.neumann_mask.any():
-        R, neumann_info = neumann_rows_of(
-            local, geometry, disc.rows, progress=say, operator=L, volumes=volumes, areas=own_areas
-        )
-        info.update(neumann_info)
-    b = rhs(local)
-    if boundary_rhs is not None:
-        # The boundary particles' data terms belong to their outflow, not to their rows.
-        b = b + np.where(local.unknown_mask, boundary_rhs, 0.0)
-    neumann_data = info.pop("neumann_rhs", None)
-    if neumann_data is not None:
-        # Positive Neumann rows at box corners impose a combination of the faces' conditions.
-        b[local.neumann_mask] = -neumann_data
-    held = np.flatnonzero(~local.unknown_mask)
-    boundary_rows = L[held]
-    row_scale = None
-    if getattr(module, "SYMMETRIC_WITH_VOLUMES", False):
-        row_scale = np.array(volumes, dtype=np.float64)
-        if R is not None and disc.rows == "conservative":
-            rows_n = np.flatnonzero(local.neumann_mask)
-            weight = np.asarray(R[np.arange(len(rows_n)), rows_n]).ravel() / L.diagonal()[rows_n]
-            row_scale[rows_n] = row_scale[rows_n] / weight
-    A, _ = system(local, L, R, overwrite=disc.flux != "pairs")
-    keep = {"pairs", GRADIENT_WEIGHTS.get(disc.flux, "pairs")}
-    geometry.drop_cached(keep=tuple(keep))
+    built = assemble_system(local, geometry, disc, module, box=box, options=options, say=say)
     return {
         "geometry": geometry,
         "pairs": pairs,
-        "A": A,
-        "b": b,
-        "row_scale": row_scale,
-        "L": L if disc.flux == "pairs" else None,
-        "volumes": volumes,
-        "own_flux": own_flux,
-        "own_smooth": own_smooth,
-        "held": held,
-        "boundary_rows": boundary_rows,
-        "boundary_rhs": boundary_rhs,
-        "info": info,
+        "A": built.A,
+        "b": built.b,
+        "row_scale": built.row_scale,
+        "L": built.L,
+        "volumes": built.volumes,
+        "own_flux": built.own_flux,
+        "own_smooth": built.own_smooth,
+        "held": built.held,
+        "boundary_rows": built.boundary_rows,
+        "boundary_rhs": built.boundary_rhs,
+        "info": built.info,
     }
 
 

@@ -40,17 +40,16 @@ from ..core import compiled
 from ..core.exceptions import AnisphWarning
 from ..core.kernels import Kernel
 from ..core.progress import Reporter, Task, reporter
-from ..core.sph import GRADIENT_WEIGHTS, Geometry
+from ..core.sph import Geometry
 from ..operators import AUTO, scheme_module
 from ..operators.auto import choose as choose_scheme
-from .boundary import SystemOperator, rhs, system
-from .box import box_boundary
+from .assembled import assemble_system, kernel_pairs_needed
+from .boundary import SystemOperator, system
 from .flux import blended_flux_operator, flux_operator, flux_values, pair_flux_operator
-from .neumann import neumann_rows as neumann_rows_of
 from .options import Discretisation, SolverOptions, merged
 from .problem import Problem
 from .solution import Solution
-from .solvers import DIRECT_MAX_NNZ, FILTER_THETA, filtered_matrix, solve_linear
+from .solvers import DIRECT_MAX_NNZ, solve_linear
 
 ORDER_CHECK_MIN = 50_000
 """From this many particles solve() warns when the cloud is not in spatial order (neighbours more
@@ -254,14 +253,8 @@ def solve(
     timings: dict[str, float] = {}
 
     t0 = time.perf_counter()
-    # A scheme with its own connectivity (voronoi) needs the kernel's pairs only for gradient
-    # fluxes or gradient Neumann rows.
-    kernel_free = (
-        not getattr(module, "KERNEL_PAIRS", True)
-        and disc.flux == "pairs"
-        and (disc.rows in ("conservative",) or not problem.neumann_mask.any())
-    )
-    pairs = None if kernel_free else geometry.pairs
+    needed = kernel_pairs_needed(module, disc, bool(problem.neumann_mask.any()))
+    pairs = geometry.pairs if needed else None
     timings["pairs"] = time.perf_counter() - t0
     if pairs is not None:
         say(f"pairs: {len(pairs)} ordered pairs in {timings['pairs']:.2f} s")
@@ -277,95 +270,23 @@ def solve(
             stacklevel=2,
         )
 
-    t0 = time.perf_counter()
-    scheme_info: dict[str, Any] = {}
     # Conservative Neumann rows and pair fluxes read the assembled operator.
     needs_matrix = disc.rows == "conservative" or disc.flux == "pairs"
-    build = (
-        module.operator
-        if not needs_matrix and _matrix_free_wanted(opts, module, disc.scheme, geometry)
-        else module.assemble
+    built = assemble_system(
+        problem,
+        geometry,
+        disc,
+        module,
+        matrix_free=not needs_matrix and _matrix_free_wanted(opts, module, disc.scheme, geometry),
+        drop_cache=own_geometry,
+        timings=timings,
+        say=say,
     )
-    # A scheme with boundary points (mfdm, voronoi) takes the problem's boundary and data, except
-    # for pair fluxes read from the matrix (mfdm): boundary points put part of it in the data.
-    with_points = (
-        getattr(module, "BOUNDARY_POINTS", False)
-        and (disc.flux != "pairs" or getattr(module, "OWN_PAIR_FLUX", False))
-        and "boundary" not in disc.options
-    )
-    own_boundary = {"boundary": box_boundary(problem)} if with_points else {}
-    L = build(
-        geometry, problem.mobility, info=scheme_info, progress=say, **own_boundary, **disc.options
-    )
-    boundary_rhs = scheme_info.pop("boundary_rhs", None)
-    # A scheme with its own cells (voronoi) divides its rows by their volumes and reconstructs
-    # the flux from its faces.
-    volumes = scheme_info.pop("volumes", problem.cloud.volumes)
-    own_flux = scheme_info.pop("pair_flux", None)
-    own_areas = scheme_info.pop("boundary_area", None)
-    own_smooth = scheme_info.pop("smooth", None)
-    unassembled = not sp.issparse(L)
-    timings["assembly"] = time.perf_counter() - t0
-    form = "matrix-free" if unassembled else f"nnz {L.nnz}"
-    say(f"assembly ({disc.scheme}): {form} in {timings['assembly']:.2f} s")
-
-    t0 = time.perf_counter()
-    R = None
-    if problem.neumann_mask.any():
-        R, neumann_info = neumann_rows_of(
-            problem,
-            geometry,
-            disc.rows,
-            progress=say,
-            operator=None if unassembled else L,
-            volumes=volumes,
-            areas=own_areas,
-        )
-        scheme_info.update(neumann_info)
-    b = rhs(problem)
-    if boundary_rhs is not None:
-        # The data terms of the boundary particles' own rows (voronoi's patches reported where
-        # they leave) belong to their outflow, not to their boundary rows.
-        b = b + np.where(problem.unknown_mask, boundary_rhs, 0.0)
-    neumann_data = scheme_info.pop("neumann_rhs", None)
-    if neumann_data is not None:
-        # Positive Neumann rows carry their own data (balance rows: the source and the fluxes
-        # folded in; corner rows: a combination of the faces' data).
-        b[problem.neumann_mask] = -neumann_data
-    # The scheme's own rows of the boundary particles, before the boundary rows replace them:
-    # their residuals are the boundary fluxes (Solution.outflow).
-    held = np.flatnonzero(~problem.unknown_mask)
-    boundary_rows = None if unassembled else L[held]
-    # A conservative scheme's V L is symmetric: the solver may then run CG on the system
-    # reduced to the unknowns (conservative Neumann rows R_N = w_N L_N scaled back by V_N / w_N).
-    row_scale = None
-    if not unassembled and getattr(module, "SYMMETRIC_WITH_VOLUMES", False):
-        row_scale = np.array(volumes, dtype=np.float64)
-        if R is not None and disc.rows == "conservative":
-            rows_n = np.flatnonzero(problem.neumann_mask)
-            weight = np.asarray(R[np.arange(len(rows_n)), rows_n]).ravel() / L.diagonal()[rows_n]
-            row_scale[rows_n] = row_scale[rows_n] / weight
-    if unassembled:
-        A: sp.csr_matrix | SystemOperator = SystemOperator(problem, L, R)
-        # Filtered here, so that the 2h matrix itself is not held during the solve.
-        preconditioner = filtered_matrix(
-            system(problem, L.compact(), R, overwrite=True)[0], FILTER_THETA
-        )
-        nnz = preconditioner.nnz
-    else:
-        A, _ = system(problem, L, R, overwrite=disc.flux != "pairs")
-        preconditioner, nnz = None, A.nnz
+    scheme_info = built.info
+    A, b, L, unassembled = built.A, built.b, built.L, built.unassembled
+    boundary_rhs, held, volumes = built.boundary_rhs, built.held, built.volumes
+    if not unassembled:
         _warn_unstable(A, problem, disc.scheme)
-        if disc.flux != "pairs":
-            del L
-    if own_geometry:
-        # The operators are built: the kernel sums and the other weights (~40 % of the solve's
-        # peak memory at 1e6) are not needed for the solve and come back on demand.
-        keep = {"pairs", GRADIENT_WEIGHTS.get(disc.flux, "pairs")} | (
-            {GRADIENT_WEIGHTS[geometry.gradient_method]} if unassembled else set()
-        )
-        geometry.drop_cached(keep=tuple(keep))
-    timings["system"] = time.perf_counter() - t0
 
     info: dict[str, Any] = {
         "scheme": disc.scheme,
@@ -377,7 +298,7 @@ def solve(
         "dim": problem.cloud.dim,
         "pairs": 0 if pairs is None else len(pairs),
         "bandwidth": None if pairs is None else pairs.bandwidth,
-        "nnz": int(nnz),
+        "nnz": built.nnz,
         "matrix_free": unassembled,
         "flux_method": disc.flux,
         "gradient": geometry.gradient_method,
@@ -391,7 +312,7 @@ def solve(
     with _iterations_task(say, n, opts.tol) as task:
         monitor = None if task is None else _monitor(task)
         if problem.pure_neumann:
-            p, lin = _solve_pure_neumann(problem, A, b, opts, preconditioner, monitor)
+            p, lin = _solve_pure_neumann(problem, A, b, opts, built.preconditioner, monitor)
         else:
             p, lin = solve_linear(
                 A,
@@ -400,10 +321,10 @@ def solve(
                 tol=opts.tol,
                 maxiter=opts.maxiter,
                 krylov=opts.krylov,
-                preconditioner=preconditioner,
-                filtered=preconditioner is not None,
+                preconditioner=built.preconditioner,
+                filtered=built.preconditioner is not None,
                 monitor=monitor,
-                row_scale=row_scale,
+                row_scale=built.row_scale,
             )
     # Identity rows: an iterative solve meets them only to its tolerance; the data are known
     # exactly.
@@ -422,17 +343,18 @@ def solve(
         if boundary_rhs is not None:
             # The data terms of rows with boundary points belong to L_h p, not to g.
             Lp += boundary_rhs
-        Lp[held] = boundary_rows @ p
+        Lp[held] = built.boundary_rows @ p
         if boundary_rhs is not None:
             Lp[held] += boundary_rhs[held]
         # A scheme without rows at its boundary particles (mfdm) has no reactions there.
-        Lp[held[np.diff(boundary_rows.indptr) == 0]] = np.nan
+        Lp[held[np.diff(built.boundary_rows.indptr) == 0]] = np.nan
     outflow = volumes * (problem.source_values + Lp)
     mobility = problem.mobility_values
     if disc.flux == "pairs":
+        own_flux = built.own_flux
         F = own_flux if own_flux is not None else pair_flux_operator(L, geometry.cloud.points)
-        if own_flux is not None and own_smooth is not None:
-            F = blended_flux_operator(geometry, mobility, own_flux, own_smooth)
+        if own_flux is not None and built.own_smooth is not None:
+            F = blended_flux_operator(geometry, mobility, own_flux, built.own_smooth)
         u = (F @ p).reshape(n, -1)
         del L
     else:
@@ -441,7 +363,7 @@ def solve(
     if unassembled:
 
         def matrix() -> sp.csr_matrix:
-            return system(problem, L.tocsr(), R, overwrite=True)[0]
+            return system(problem, L.tocsr(), built.R, overwrite=True)[0]
 
     timings["flux"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start

@@ -1,0 +1,214 @@
+"""A problem's discrete system as the driver builds it: the scheme's operator L, the boundary rows R
+around it, the system A and its right-hand side b, and what the flux and the boundary reactions
+need of them afterwards. One function for the whole cloud (:func:`anisph.solve`) and for a rank's
+particles and ghosts (:mod:`anisph.parallel`), so that both build the same rows.
+
+    A p = b,   rows -(L p)_I = g_I + (data of I's boundary points)   at the unknowns,
+               identity rows at Dirichlet particles, R at Neumann particles (theory §6).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from ..core.progress import Reporter
+from ..core.sph import GRADIENT_WEIGHTS, Geometry
+from ..operators.positive import BoxBoundary
+from .boundary import SystemOperator, rhs, system
+from .box import box_boundary
+from .neumann import neumann_rows as neumann_rows_of
+from .options import Discretisation
+from .problem import Problem
+from .solvers import FILTER_THETA, filtered_matrix
+
+
+@dataclass
+class Assembled:
+    """What :func:`assemble_system` built.
+
+    Attributes
+    ----------
+    A : the system, a CSR matrix or (``unassembled``) a :class:`SystemOperator`
+    b : (N,) its right-hand side
+    L : the scheme's operator, kept where the pair flux or a matrix-free system needs it, else None
+    R : the Neumann rows or None
+    volumes : (N,) the scheme's volumes (its own cells, else the cloud's)
+    own_flux, own_smooth : the scheme's own particle-flux operator and the particles where the
+        quadratic fit replaces it (voronoi), or None
+    boundary_rhs : (N,) the data terms of the rows with boundary points, or None
+    held : the particles with a boundary row (Dirichlet and Neumann)
+    boundary_rows : the scheme's own rows L[held] (their residuals are the boundary fluxes), or
+        None for an unassembled operator
+    row_scale : (N,) the row scale making V L symmetric (conservative schemes), or None
+    preconditioner : the filtered matrix of an unassembled system, or None
+    nnz : nonzeros of A (of the preconditioner, unassembled)
+    info : the scheme's diagnostics (and the Neumann rows')
+    unassembled : whether L and A are applied without a matrix
+    """
+
+    A: sp.csr_matrix | SystemOperator
+    b: NDArray[np.float64]
+    L: Any
+    R: sp.csr_matrix | None
+    volumes: NDArray[np.float64]
+    own_flux: sp.csr_matrix | None
+    own_smooth: NDArray[np.bool_] | None
+    boundary_rhs: NDArray[np.float64] | None
+    held: NDArray[np.int64]
+    boundary_rows: sp.csr_matrix | None
+    row_scale: NDArray[np.float64] | None
+    preconditioner: sp.csr_matrix | None
+    nnz: int
+    info: dict[str, Any]
+    unassembled: bool
+
+
+def kernel_pairs_needed(module: Any, disc: Discretisation, any_neumann: bool) -> bool:
+    """Whether the kernel's pairs are needed: a scheme with its own connectivity (voronoi) needs
+    them only for gradient fluxes or gradient Neumann rows."""
+    return not (
+        not getattr(module, "KERNEL_PAIRS", True)
+        and disc.flux == "pairs"
+        and (disc.rows == "conservative" or not any_neumann)
+    )
+
+
+def assemble_system(
+    problem: Problem,
+    geometry: Geometry,
+    disc: Discretisation,
+    module: Any,
+    *,
+    matrix_free: bool = False,
+    box: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+    options: dict[str, Any] | None = None,
+    drop_cache: bool = True,
+    timings: dict[str, float] | None = None,
+    say: Reporter | None = None,
+) -> Assembled:
+    """The scheme's L on ``geometry``, the Neumann rows, A and b for ``problem`` (module
+    docstring).
+
+    Parameters
+    ----------
+    problem : the problem on the geometry's cloud (a rank's :class:`LocalProblem` in parallel)
+    geometry, disc, module : the geometry, the discretisation and its scheme's module
+    matrix_free : apply L without a matrix (``module.operator``; the caller decides)
+    box : the whole cloud's box for the boundary points (None: this cloud's own)
+    options : scheme options beyond ``disc.options`` (a rank's voronoi frame, mfdm's processes)
+    drop_cache : drop the geometry's kernel sums and weights that the solve no longer needs
+    timings : receives "assembly" (L) and "system" (R, A, b) in seconds
+    say : progress lines
+    """
+
+    def report(line: str) -> None:
+        if say is not None:
+            say(line)
+
+    t0 = time.perf_counter()
+    kwargs = dict(disc.options)
+    kwargs.update(options or {})
+    # A scheme with boundary points (mfdm, voronoi) takes the problem's boundary and data, except
+    # for pair fluxes read from the matrix (mfdm): boundary points put part of it in the data.
+    if (
+        getattr(module, "BOUNDARY_POINTS", False)
+        and (disc.flux != "pairs" or getattr(module, "OWN_PAIR_FLUX", False))
+        and "boundary" not in disc.options
+    ):
+        boundary: BoxBoundary = box_boundary(problem, box)
+        kwargs["boundary"] = boundary
+    info: dict[str, Any] = {}
+    build = module.operator if matrix_free else module.assemble
+    L = build(geometry, problem.mobility, info=info, progress=say, **kwargs)
+    boundary_rhs = info.pop("boundary_rhs", None)
+    # A scheme with its own cells (voronoi) divides its rows by their volumes and reconstructs
+    # the flux from its faces.
+    volumes = info.pop("volumes", problem.cloud.volumes)
+    own_flux = info.pop("pair_flux", None)
+    own_areas = info.pop("boundary_area", None)
+    own_smooth = info.pop("smooth", None)
+    unassembled = not sp.issparse(L)
+    if timings is not None:
+        timings["assembly"] = time.perf_counter() - t0
+        form = "matrix-free" if unassembled else f"nnz {L.nnz}"
+        report(f"assembly ({disc.scheme}): {form} in {timings['assembly']:.2f} s")
+
+    t0 = time.perf_counter()
+    R = None
+    if problem.neumann_mask.any():
+        R, neumann_info = neumann_rows_of(
+            problem,
+            geometry,
+            disc.rows,
+            progress=say,
+            operator=None if unassembled else L,
+            volumes=volumes,
+            areas=own_areas,
+        )
+        info.update(neumann_info)
+    b = rhs(problem)
+    if boundary_rhs is not None:
+        # The data terms of the boundary particles' own rows (voronoi's patches reported where
+        # they leave) belong to their outflow, not to their boundary rows.
+        b = b + np.where(problem.unknown_mask, boundary_rhs, 0.0)
+    neumann_data = info.pop("neumann_rhs", None)
+    if neumann_data is not None:
+        # Positive Neumann rows carry their own data (balance rows: the source and the fluxes
+        # folded in; corner rows: a combination of the faces' data).
+        b[problem.neumann_mask] = -neumann_data
+    # The scheme's own rows of the boundary particles, before the boundary rows replace them:
+    # their residuals are the boundary fluxes (Solution.outflow).
+    held = np.flatnonzero(~problem.unknown_mask)
+    boundary_rows = None if unassembled else L[held]
+    # A conservative scheme's V L is symmetric: the solver may then run CG on the system
+    # reduced to the unknowns (conservative Neumann rows R_N = w_N L_N scaled back by V_N / w_N).
+    row_scale = None
+    if not unassembled and getattr(module, "SYMMETRIC_WITH_VOLUMES", False):
+        row_scale = np.array(volumes, dtype=np.float64)
+        if R is not None and disc.rows == "conservative":
+            rows_n = np.flatnonzero(problem.neumann_mask)
+            weight = np.asarray(R[np.arange(len(rows_n)), rows_n]).ravel() / L.diagonal()[rows_n]
+            row_scale[rows_n] = row_scale[rows_n] / weight
+    preconditioner = None
+    if unassembled:
+        A: sp.csr_matrix | SystemOperator = SystemOperator(problem, L, R)
+        # Filtered here, so that the 2h matrix itself is not held during the solve.
+        preconditioner = filtered_matrix(
+            system(problem, L.compact(), R, overwrite=True)[0], FILTER_THETA
+        )
+        nnz = preconditioner.nnz
+    else:
+        A, _ = system(problem, L, R, overwrite=disc.flux != "pairs")
+        nnz = A.nnz
+    if drop_cache:
+        # The operators are built: the kernel sums and the other weights (~40 % of the solve's
+        # peak memory at 1e6) are not needed for the solve and come back on demand.
+        keep = {"pairs", GRADIENT_WEIGHTS.get(disc.flux, "pairs")} | (
+            {GRADIENT_WEIGHTS[geometry.gradient_method]} if unassembled else set()
+        )
+        geometry.drop_cached(keep=tuple(keep))
+    if timings is not None:
+        timings["system"] = time.perf_counter() - t0
+    return Assembled(
+        A=A,
+        b=b,
+        L=L if unassembled or disc.flux == "pairs" else None,
+        R=R,
+        volumes=volumes,
+        own_flux=own_flux,
+        own_smooth=own_smooth,
+        boundary_rhs=boundary_rhs,
+        held=held,
+        boundary_rows=boundary_rows,
+        row_scale=row_scale,
+        preconditioner=preconditioner,
+        nnz=int(nnz),
+        info=info,
+        unassembled=unassembled,
+    )
