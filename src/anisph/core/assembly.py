@@ -153,6 +153,27 @@ def difference_matrix(
     return pattern.matrix(pattern.fill(coeff, -row_sums(pairs, coeff)))
 
 
+def listed_gradient_matrix(
+    owner: NDArray[np.int64], other: NDArray[np.int64], weights: NDArray[np.float64], n: int
+) -> sp.csr_matrix:
+    """(N d, N) with rows I d + a: (G p)_(I, a) = sum_k w_ka (p_other_k - p_I) over the entries k
+    with owner_k = I, for a list of entries in any order (a scheme's own pairs, not a
+    :class:`Pairs` list; repeated entries add up)."""
+    d = weights.shape[1]
+    rows = (owner[:, None] * d + np.arange(d)[None, :]).ravel()
+    w = weights.ravel()
+    return sp.csr_matrix(
+        (
+            np.concatenate([w, -w]),
+            (
+                np.concatenate([rows, rows]),
+                np.concatenate([np.repeat(other, d), np.repeat(owner, d)]),
+            ),
+        ),
+        shape=(n * d, n),
+    )
+
+
 def vector_difference_matrices(
     pattern: StencilPattern, pairs: Pairs, weights: NDArray[np.float64]
 ) -> tuple[sp.csr_matrix, sp.csr_matrix]:

@@ -44,6 +44,8 @@ from numpy.typing import NDArray
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from ..core.assembly import listed_gradient_matrix
+
 REACH = 2.0
 """The jump points within this many spacings of a pair's own (of pairs that join the same two
 materials) give its normal."""
@@ -504,15 +506,4 @@ def _gradient_rows(
     full = np.zeros((n, d, d))
     full[rows_fit] = inv
     coeff = -np.einsum("pab,pbc,pc->pa", tensors[row], full[row], w) * weight[:, None]
-    out_rows = (row[:, None] * d + np.arange(d)[None, :]).ravel()
-    c = coeff.ravel()
-    return sp.csr_matrix(
-        (
-            np.concatenate([c, -c]),
-            (
-                np.concatenate([out_rows, out_rows]),
-                np.concatenate([np.repeat(other, d), np.repeat(row, d)]),
-            ),
-        ),
-        shape=(n * d, n),
-    )
+    return listed_gradient_matrix(row, other, coeff, n)

@@ -53,6 +53,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.spatial import Delaunay, cKDTree
 
+from ..core.assembly import listed_gradient_matrix
 from ..core.progress import Reporter
 from ..core.sph import Geometry
 from ..core.tensors import TensorField
@@ -494,18 +495,8 @@ def _flux_operator(
     inv_gram = np.linalg.pinv(gram, rcond=1e-12, hermitian=True)
     back = np.linalg.inv(metric)
     coeff = np.einsum("ab,pbc,pc->pa", back, inv_gram[owner], normal) * (weight * tt)[:, None]
-    rows = (owner[:, None] * d + np.arange(d)[None, :]).ravel()
-    w = coeff.ravel()
-    return sp.csr_matrix(
-        (
-            np.concatenate([w, -w]),
-            (
-                np.concatenate([rows, rows]),
-                np.concatenate([np.repeat(owner, d), np.repeat(other, d)]),
-            ),
-        ),
-        shape=(n * d, n),
-    )
+    # F_f = T_f (p_I - p_J): the coefficient of p_J - p_I is -coeff.
+    return listed_gradient_matrix(owner, other, -coeff, n)
 
 
 def log_sum(tensors: NDArray[np.float64]) -> NDArray[np.float64]:
