@@ -42,7 +42,11 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
-import numba
+# numba highlights its error messages through colorama, whose exit handler then writes a colour
+# reset to stdout: into the JSON of `anisph solve --json` (seen on the ranks of an MPI run).
+os.environ.setdefault("NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING", "1")
+
+import numba  # noqa: E402
 import numpy as np
 from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
