@@ -97,6 +97,7 @@ from ..system.options import Discretisation, SolverOptions
 from ..system.problem import Problem
 from ..system.solution import Solution
 from ..system.solvers import KRYLOV, SOLVERS
+from .base import Case
 from .registry import get_case
 
 GENERATORS = ("lattice", "jitter", "smooth_map")
@@ -377,19 +378,7 @@ def load_case(path: str | os.PathLike[str]) -> CaseFile:
             "dirichlet_sides on a grid), or a [case]",
         )
 
-    exact_table = r.table(doc, "exact", _EXACT)
-    if exact_table is not None:
-        exact_pressure = (
-            _field(r, exact_table, "pressure", "[exact]", cloud, "pressure")
-            if "pressure" in exact_table
-            else None
-        )
-        exact_flux = _exact_flux(r, exact_table, cloud) if "flux" in exact_table else None
-    elif case is not None and case.exact:
-        exact_pressure, exact_flux = case.pressure, case.flux
-    else:
-        exact_pressure = exact_flux = None
-
+    exact_pressure, exact_flux = _exact(r, doc, case, cloud)
     try:
         problem = Problem(
             cloud,
@@ -416,6 +405,22 @@ def load_case(path: str | os.PathLike[str]) -> CaseFile:
 
 
 # ---- tables --------------------------------------------------------------------------------------
+
+
+def _exact(r: Any, doc: dict[str, Any], case: Case | None, cloud: ParticleCloud) -> tuple[Any, Any]:
+    """(exact pressure, exact flux) from the [exact] table (checked on ``cloud``), else the
+    [case]'s when it has an exact solution, else (None, None)."""
+    table = r.table(doc, "exact", _EXACT)
+    if table is not None:
+        pressure = (
+            _field(r, table, "pressure", "[exact]", cloud, "pressure")
+            if "pressure" in table
+            else None
+        )
+        return pressure, (_exact_flux(r, table, cloud) if "flux" in table else None)
+    if case is not None and case.exact:
+        return case.pressure, case.flux
+    return None, None
 
 
 def _case_reference(r: _Reader, spec: Mapping[str, Any], where: str) -> Any:

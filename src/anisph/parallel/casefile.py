@@ -116,18 +116,7 @@ def load_case(path: str | os.PathLike[str], comm: Any) -> DistributedCase:
             "dirichlet_sides on a grid), or a [case]",
         )
 
-    exact_table = r.table(doc, "exact", serial._EXACT)
-    if exact_table is not None:
-        exact_pressure = (
-            serial._field(r, exact_table, "pressure", "[exact]", sample, "pressure")
-            if "pressure" in exact_table
-            else None
-        )
-        exact_flux = serial._exact_flux(r, exact_table, sample) if "flux" in exact_table else None
-    elif case is not None and case.exact:
-        exact_pressure, exact_flux = case.pressure, case.flux
-    else:
-        exact_pressure = exact_flux = None
+    exact_pressure, exact_flux = serial._exact(r, doc, case, sample)
     try:
         problem = DistributedProblem(
             part=part,
