@@ -327,6 +327,13 @@ def assemble(
             solver=None if frame is None else frame.fit_solver,
         )
         t = fitted.t
+        if progress is not None:
+            r = fitted.report
+            progress(
+                f"voronoi: jump fit exact at {r['rows']} rows next to jumps and {r['ring']} "
+                f"neighbours; {r['first_order']} rows next to jumps keep the series "
+                "transmissibilities (first order there)"
+            )
     a = np.concatenate([a, owner])
     b = np.concatenate([b, target])
     area = np.concatenate([area, p_area])
