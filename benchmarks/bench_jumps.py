@@ -4,7 +4,8 @@ without it, and what it costs.
 - ``convergence``: :func:`anisph.analysis.convergence.convergence_study` of voronoi with
   ``jump_fit`` True and False on the ``layered`` case (piecewise-linear p), at a contrast of 1e6
   (mobilities 1, 1e4, 0.01), with p curved across the jumps (``LayeredCase(a=2)``, source -2) and
-  along them (``LayeredCase(e=1)``, source -2 m(x)), on the lattice and on jitter 0.3: the
+  along them (``LayeredCase(e=1)``, source -2 m(x)), and a disc of mobility 10 in 1 (the
+  ``inclusion`` case, a curved jump, source -4), on the lattice and on jitter 0.3: the
   errors of every level and the fitted rates over ``--levels`` (meaningless where the errors are
   round-off: the scheme is exact there).
 - ``cost``: ``anisph.solve`` of the layered case on jitter 0.3 with about ``--particles``
@@ -30,7 +31,7 @@ import numpy as np
 import anisph
 from anisph.analysis.convergence import convergence_study, level_cloud
 from anisph.cases import get_case
-from anisph.cases.layered import LayeredCase
+from anisph.cases.layered import InclusionCase, LayeredCase
 from benchmarks.bench_core import write_results
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -40,6 +41,7 @@ CASES = {
     "layered 1e6": LayeredCase(mobilities=(1.0, 1e4, 0.01)),
     "layered a=2": LayeredCase(a=2.0),
     "layered e=1": LayeredCase(e=1.0),
+    "inclusion": InclusionCase(),
 }
 
 

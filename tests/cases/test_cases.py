@@ -10,7 +10,7 @@ import pytest
 
 import anisph
 from anisph.cases import CASES, exact_cases, get_case
-from anisph.cases.layered import LayeredCase
+from anisph.cases.layered import InclusionCase, LayeredCase
 
 STEP = 1e-5
 
@@ -29,6 +29,8 @@ CASE_SPECS = [
         "layered",
         {"interfaces": (0.2, 0.5, 0.9), "mobilities": (3.0, 0.1, 7.0, 1.0), "q": -2.0, "c": 1.5},
     ),
+    ("inclusion", {}),
+    ("inclusion", {"centre": (0.4, 0.6), "radius": 0.25, "inside": 0.01, "outside": 3.0}),
     ("smooth-heterogeneous", {}),
 ]
 IDS = [f"{name}-{'-'.join(map(str, opts.values())) or 'default'}"[:40] for name, opts in CASE_SPECS]
@@ -41,6 +43,9 @@ def sample_points(case, count: int = 40, seed: int = 1) -> np.ndarray:
     pts = rng.uniform(0.02, 0.98, size=(4 * count, case.dim))
     if isinstance(case, LayeredCase):
         gap = np.min(np.abs(pts[:, :1] - np.asarray(case.interfaces)[None, :]), axis=1)
+        pts = pts[gap > 3 * STEP]
+    if isinstance(case, InclusionCase):
+        gap = np.abs(np.linalg.norm(pts - np.asarray(case.centre), axis=1) - case.radius)
         pts = pts[gap > 3 * STEP]
     return pts[:count]
 
@@ -187,6 +192,22 @@ def test_layered_pressure_is_piecewise_linear_with_the_layer_slopes():
     np.testing.assert_array_equal(case.scalar_mobility(pts), [1.0, 4.0, 4.0, 0.5, 0.5])
 
 
+def test_inclusion_pressure_and_normal_flux_are_continuous_across_the_circle():
+    case = InclusionCase(centre=(0.45, 0.5), radius=0.3, inside=100.0, outside=0.5)
+    angle = np.linspace(0.0, 2 * np.pi, 9)
+    ring = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    inner = np.asarray(case.centre) + (case.radius - 1e-12) * ring
+    outer = np.asarray(case.centre) + (case.radius + 1e-12) * ring
+    np.testing.assert_allclose(case.pressure(inner), case.pressure(outer), atol=1e-10)
+    np.testing.assert_allclose(case.flux(inner), case.flux(outer), atol=1e-10)
+    # p = r^2 / m: the gradient jumps by the contrast, 200 here.
+    ratio = np.linalg.norm(case.gradient(outer), axis=1) / np.linalg.norm(
+        case.gradient(inner), axis=1
+    )
+    np.testing.assert_allclose(ratio, 200.0, rtol=1e-9)
+    np.testing.assert_allclose(case.pressure(np.array([[0.45, 0.5]])), 0.0, atol=1e-15)
+
+
 def test_smooth_heterogeneous_source_includes_the_div_m_term():
     # Without (div M).grad p the source differs from div u (checked by FD above): the term is not
     # zero.
@@ -222,6 +243,7 @@ def test_registry_lists_every_case():
         "fvca5-8",
         "fvca5-9",
         "layered",
+        "inclusion",
         "smooth-heterogeneous",
         "wells",
         "spe10",
@@ -254,6 +276,9 @@ def test_unknown_option_is_refused():
         ("layered", {"interfaces": (0.5, 0.4), "mobilities": (1.0, 1.0, 1.0)}, "increasing"),
         ("layered", {"interfaces": (1.5,), "mobilities": (1.0, 1.0)}, "inside"),
         ("layered", {"mobilities": (1.0, 2.0)}, "3 values"),
+        ("inclusion", {"radius": 0.6}, "inside the unit square"),
+        ("inclusion", {"centre": (0.5,)}, "two finite numbers"),
+        ("inclusion", {"inside": -1.0}, "inside must be a positive"),
         ("layered", {"mobilities": (1.0, -2.0, 1.0)}, "positive"),
     ],
 )

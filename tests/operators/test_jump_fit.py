@@ -54,6 +54,19 @@ def test_second_order_across_oblique_jumps_with_a_source():
     assert fitted.errors[-1].e_p <= 0.1 * series.errors[-1].e_p
 
 
+def test_a_disc_inclusion_converges_with_a_smaller_error_than_the_series_scheme():
+    # A curved jump (contrast 10) with p curved along it and a source: both second order, the
+    # fit with the smaller error once the cloud resolves the circle.
+    case = get_case("inclusion")
+    levels = (20, 40, 80)
+    fitted = convergence_study(case, scheme="voronoi", distribution="high", levels=levels)
+    series = convergence_study(
+        case, scheme="voronoi", distribution="high", levels=levels, jump_fit=False
+    )
+    assert fitted.rates["p"] >= 1.9 and series.rates["p"] >= 1.9
+    assert fitted.errors[-1].e_p <= 0.5 * series.errors[-1].e_p
+
+
 def _inclusion(n):
     # A disc of mobility 1e3 in a unit background: a curved jump; p = x on the boundary, g = 0.
     cloud = jitter(lattice((n, n)), 0.3, seed=5)

@@ -1,4 +1,5 @@
-"""Heterogeneous media with exact solutions: a layered medium and a smooth full-tensor field.
+"""Heterogeneous media with exact solutions: a layered medium, a disc inclusion and a smooth
+full-tensor field.
 
 "layered": isotropic m(x) constant in layers x_{k-1} <= x < x_k (default interfaces 1/4, 3/4,
 mobilities 1, 10, 2 — a contrast of 10), and p = p0 - q Phi(x) + c y + e y^2 + a Psi(x) with
@@ -12,6 +13,11 @@ schemes then converge at
 first order in pressure (the jump lies inside the support), and the flux, whose tangential part
 jumps, at about h^(1/2) in L2. Interfaces between lattice points give rates that oscillate with the
 interface's offset from level to level.
+
+"inclusion": a disc |r - c| < R of mobility m_in in a background m_out, isotropic, with
+p = |r - c|^2 / m(r) + (R^2 (1 / m_in - 1 / m_out) outside): p is continuous, the flux
+u = -2 (r - c) is continuous (its normal component across the circle too) and g = -4. A curved
+jump with a pressure curved along it; a particle on the circle belongs to the background.
 
 "smooth-heterogeneous": M(x, y) = [[2 + y sin(pi x), x y / 2], [x y / 2, 1 + x^2]] (SPD on the unit
 square: M_xx >= 2, M_yy >= 1, |M_xy| <= 1/2), p = sin(pi x) sin(pi y) and
@@ -115,6 +121,67 @@ class LayeredCase(Case):
     def source(self, points: Array) -> Array:
         pts = as_points(points, self.dim)
         return -self.a - 2 * self.e * self.scalar_mobility(pts)
+
+
+@dataclass(frozen=True)
+class InclusionCase(Case):
+    """A disc of mobility ``inside`` in a background ``outside``: p = |r - c|^2 / m(r) + const
+    outside, u = -2 (r - c), g = -4 (module docstring).
+
+    Parameters
+    ----------
+    centre : the disc's centre
+    radius : its radius; the disc lies inside the unit square
+    inside, outside : the two positive mobilities
+    """
+
+    centre: tuple[float, float] = (0.5, 0.5)
+    radius: float = 0.3
+    inside: float = 10.0
+    outside: float = 1.0
+
+    name: ClassVar[str] = "inclusion"
+    dim: ClassVar[int] = 2
+
+    def __post_init__(self) -> None:
+        c = np.asarray(self.centre, dtype=np.float64)
+        if c.shape != (2,) or not np.isfinite(c).all():
+            raise ValueError(f"centre must be two finite numbers, got {self.centre}")
+        r = float(self.radius)
+        if not (r > 0 and (c - r > 0).all() and (c + r < 1).all()):
+            raise ValueError(
+                f"radius must be positive with the disc inside the unit square, got {self.radius} "
+                f"at {self.centre}"
+            )
+        for label, m in (("inside", self.inside), ("outside", self.outside)):
+            if not (math.isfinite(m) and m > 0):
+                raise ValueError(f"{label} must be a positive finite mobility, got {m}")
+
+    @property
+    def tensor_label(self) -> str:
+        return f"disc m {self.inside:g} in {self.outside:g}"
+
+    def _squared(self, points: Array) -> Array:
+        return np.sum((as_points(points, self.dim) - np.asarray(self.centre)) ** 2, axis=1)
+
+    def scalar_mobility(self, points: Array) -> Array:
+        """m at the points, (N,)."""
+        return np.where(self._squared(points) < self.radius**2, self.inside, self.outside)
+
+    def pressure(self, points: Array) -> Array:
+        r2 = self._squared(points)
+        shift = self.radius**2 * (1.0 / self.inside - 1.0 / self.outside)
+        return np.where(r2 < self.radius**2, r2 / self.inside, r2 / self.outside + shift)
+
+    def gradient(self, points: Array) -> Array:
+        pts = as_points(points, self.dim)
+        return 2.0 * (pts - np.asarray(self.centre)) / self.scalar_mobility(pts)[:, None]
+
+    def mobility_values(self, points: Array) -> Array:
+        return self.scalar_mobility(points)[:, None, None] * np.eye(2)[None]
+
+    def source(self, points: Array) -> Array:
+        return np.full(as_points(points, self.dim).shape[0], -4.0)
 
 
 @dataclass(frozen=True)

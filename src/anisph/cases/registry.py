@@ -16,7 +16,7 @@ from .fvca5 import (
     FVCA5Test11,
     FVCA5Test12,
 )
-from .layered import LayeredCase, SmoothHeterogeneousCase
+from .layered import InclusionCase, LayeredCase, SmoothHeterogeneousCase
 from .seed import Seed3DCase, SeedCase
 from .spe10 import Spe10Case
 from .wells import WellsCase
@@ -34,6 +34,7 @@ CASES: dict[str, type[Case]] = {
         FVCA5Test8,
         FVCA5Test9,
         LayeredCase,
+        InclusionCase,
         SmoothHeterogeneousCase,
         WellsCase,
         Spe10Case,
