@@ -70,7 +70,8 @@ NEWTON = 60
 """Most semismooth Newton steps of the least-norm solve (:func:`_least_norm`)."""
 
 TIKHONOV = 1e-10
-"""Shift of C C^T, relative to its largest diagonal, in the least-norm solve (refined away)."""
+"""Shift of C_F C_F^T in the Newton steps, relative to its largest diagonal (at least 1): rows
+whose pairs all sit at the floor leave it singular; the next steps correct the shift's error."""
 
 REFINED = 1e-15
 """The Newton steps stop when the equations' residual is this fraction of their right-hand
@@ -291,7 +292,7 @@ def fit(
     solver: FitSolver | None = None,
 ) -> Fit:
     """Transmissibilities of the pairs ``a``-``b`` exact across their located jumps (module
-    docstring): sum_J T_IJ w_IJ = 0 at the particles next to a jump, T >= 0, T_IJ = T_JI.
+    docstring): sum_J T_IJ w_IJ = 0 at the particles next to a jump, T >= FLOOR T0, T_IJ = T_JI.
 
     Parameters
     ----------
