@@ -39,13 +39,15 @@ from scipy.spatial import cKDTree
 from ..core.cloud import DEFAULT_ETA, ParticleCloud
 from ..core.exceptions import AnisphWarning
 from ..core.kernels import Kernel
+from ..core.neighbours import Pairs
 from ..core.progress import Reporter, reporter
+from ..core.sph import Geometry
 from ..operators import AUTO, mfdm, scheme_module, voronoi
 from ..operators.auto import JUMP_RATIO, Medium, coupling, decide
 from ..operators.jump_fit import FitProblem, FitSolver, solve_fit
-from ..system.assembled import assemble_system, kernel_pairs_needed
+from ..system.assembled import Assembled, assemble_system, kernel_pairs_needed
 from ..system.driver import resolve_options
-from ..system.flux import blended_flux_operator, flux_values, pair_flux_operator
+from ..system.flux import flux_values
 from ..system.options import Discretisation, SolverOptions
 from ..system.problem import Problem
 from ..system.solvers import DIRECT_MAX_NNZ, FILTER_THETA, SYMMETRY_TOL, filtered_matrix
@@ -277,17 +279,18 @@ def solve(
     box = _box(comm, own_points)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", AnisphWarning)
-        built = _assemble(local, disc, frame, box, any_neumann, say)
+        geometry, pairs, built = _assemble(local, disc, frame, box, any_neumann, say)
     _warn_once(comm, caught)
-    _global_indices(comm, built["info"], ranks.local["index"], ranks.is_owned)
+    _global_indices(comm, built.info, ranks.local["index"], ranks.is_owned)
     timings["assembly"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     own = ranks.owned_rows
-    A_local = built.pop("A")
+    # The rank's rows are taken from A; the Assembled no longer holds it.
+    A_local, built.A = built.A, None
     # Every row is the rank's own when it has no ghosts (one rank): no copy.
     rows = A_local if len(own) == A_local.shape[0] else sp.csr_matrix(A_local[own])
-    b_own = built["b"][own]
+    b_own = built.b[own]
     gid = ranks.local["gid"]
     nnz = int(comm.allreduce(int(rows.nnz), op=MPI.SUM))
     _warn_unstable(comm, rows, own, local, disc.scheme)
@@ -295,7 +298,7 @@ def solve(
     if method == "auto":
         method = "direct" if nnz <= DIRECT_MAX_NNZ else "amg"
     symmetric = None
-    if method == "amg" and built["row_scale"] is not None and not local.pure_neumann:
+    if method == "amg" and built.row_scale is not None and not local.pure_neumann:
         symmetric = _symmetric_system(comm, local, A_local, built, own, gid, first, n_global)
     if symmetric is not None:
         A, b = symmetric
@@ -363,15 +366,13 @@ def solve(
     fixed = local.dirichlet_mask[own]
     p_own[fixed] = local.dirichlet_values[dirichlet_at[own][fixed]]
     p = ranks.to_local(p_own)
-    u, outflow = _flux_and_outflow(local, disc, built, rows, p, own)
+    u, outflow = _flux_and_outflow(local, disc, geometry, built, rows, p, own)
     if part.scale is not None:
         u = u * scale[None, :]
         outflow = outflow * float(np.prod(scale))
     timings["flux"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
 
-    geometry = built["geometry"]
-    pairs = built["pairs"]
     info: dict[str, Any] = {
         "backend": "petsc",
         "scheme": disc.scheme,
@@ -396,7 +397,7 @@ def solve(
             resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
         ),
     }
-    for key, value in built["info"].items():
+    for key, value in built.info.items():
         info.setdefault(key, value)
     info.update(lin)
     info["timings"] = {key: comm.allreduce(value, op=MPI.MAX) for key, value in timings.items()}
@@ -616,11 +617,10 @@ def _assemble(
     box: tuple[NDArray[np.float64], NDArray[np.float64]],
     any_neumann: bool,
     say: Reporter,
-) -> dict[str, Any]:
+) -> tuple[Geometry, Pairs | None, Assembled]:
     """The serial driver's assembly (:func:`anisph.system.assembled.assemble_system`) on a rank's
-    particles and ghosts, with the whole cloud's box and the rank's voronoi frame: the scheme's
-    operator L, the Neumann rows, the system A and its right-hand side, the row scale of a
-    conservative scheme."""
+    particles and ghosts, with the whole cloud's box and the rank's voronoi frame: the geometry,
+    the kernel's pairs where needed, and the system."""
     module = scheme_module(disc.scheme)
     geometry = disc.geometry(local.cloud)
     pairs = geometry.pairs if kernel_pairs_needed(module, disc, any_neumann) else None
@@ -631,21 +631,7 @@ def _assemble(
         # Forked LP workers inside an MPI rank: one process per rank instead.
         options.setdefault("processes", 1)
     built = assemble_system(local, geometry, disc, module, box=box, options=options, say=say)
-    return {
-        "geometry": geometry,
-        "pairs": pairs,
-        "A": built.A,
-        "b": built.b,
-        "row_scale": built.row_scale,
-        "L": built.L,
-        "volumes": built.volumes,
-        "own_flux": built.own_flux,
-        "own_smooth": built.own_smooth,
-        "held": built.held,
-        "boundary_rows": built.boundary_rows,
-        "boundary_rhs": built.boundary_rhs,
-        "info": built.info,
-    }
+    return geometry, pairs, built
 
 
 def _warn_unstable(
@@ -675,7 +661,7 @@ def _symmetric_system(
     comm: Any,
     local: LocalProblem,
     A_local: sp.csr_matrix,
-    built: dict[str, Any],
+    built: Assembled,
     own: NDArray[np.int64],
     gid: NDArray[np.int64],
     first: int,
@@ -686,8 +672,8 @@ def _symmetric_system(
     numbering stays; (PETSc matrix, right-hand side), or None where
     the reduced system is not symmetric with a positive diagonal (then GMRES, as in serial)."""
     MPI = mpi()
-    scale = built["row_scale"]
-    b = built["b"]
+    scale = built.row_scale
+    b = built.b
     fixed = local.dirichlet_mask
     unknown_own = ~fixed[own]
     ok = bool(np.isfinite(scale[own]).all() and (scale[own][unknown_own] > 0).all())
@@ -788,7 +774,8 @@ def _neumann_multiplier(
 def _flux_and_outflow(
     local: LocalProblem,
     disc: Discretisation,
-    built: dict[str, Any],
+    geometry: Geometry,
+    built: Assembled,
     rows: sp.csr_matrix,
     p: NDArray[np.float64],
     own: NDArray[np.int64],
@@ -797,31 +784,26 @@ def _flux_and_outflow(
     the serial driver computes them (in the frame of ``local``)."""
     n, d = local.cloud.n, local.cloud.dim
     Lp = -(rows @ p)
-    if built["boundary_rhs"] is not None:
+    if built.boundary_rhs is not None:
         # The data terms of rows with boundary points belong to L_h p, not to g.
-        Lp += built["boundary_rhs"][own]
-    held = built["held"]
+        Lp += built.boundary_rhs[own]
+    held = built.held
     is_held = np.zeros(n, dtype=bool)
     is_held[held] = True
     mine = is_held[own]
-    boundary_rows = built["boundary_rows"]
+    boundary_rows = built.boundary_rows
     at = np.cumsum(is_held) - 1
     chosen = at[own][mine]
     reaction = boundary_rows[chosen] @ p
-    if built["boundary_rhs"] is not None:
-        reaction += built["boundary_rhs"][held[chosen]]
+    if built.boundary_rhs is not None:
+        reaction += built.boundary_rhs[held[chosen]]
     empty = np.diff(boundary_rows.indptr)[chosen] == 0
     reaction[empty] = np.nan
     Lp[mine] = reaction
-    outflow = built["volumes"][own] * (local.source_values[own] + Lp)
+    outflow = built.volumes[own] * (local.source_values[own] + Lp)
     mobility = local.mobility_values
     if disc.flux == "pairs":
-        F = built["own_flux"]
-        if F is None:
-            F = pair_flux_operator(built["L"], local.cloud.points)
-        elif built["own_smooth"] is not None:
-            F = blended_flux_operator(built["geometry"], mobility, F, built["own_smooth"])
-        u = (F @ p).reshape(n, d)[own]
+        u = (built.pair_flux(geometry, mobility) @ p).reshape(n, d)[own]
     else:
-        u = flux_values(built["geometry"], mobility, p, disc.flux)[own]
+        u = flux_values(geometry, mobility, p, disc.flux)[own]
     return np.ascontiguousarray(u), outflow

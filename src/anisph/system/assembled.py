@@ -19,9 +19,9 @@ from numpy.typing import NDArray
 
 from ..core.progress import Reporter
 from ..core.sph import GRADIENT_WEIGHTS, Geometry
-from ..operators.positive import BoxBoundary
 from .boundary import SystemOperator, rhs, system
 from .box import box_boundary
+from .flux import blended_flux_operator, pair_flux_operator
 from .neumann import neumann_rows as neumann_rows_of
 from .options import Discretisation
 from .problem import Problem
@@ -68,6 +68,16 @@ class Assembled:
     info: dict[str, Any]
     unassembled: bool
 
+    def pair_flux(self, geometry: Geometry, mobility: NDArray[np.float64]) -> sp.csr_matrix:
+        """The flux operator of ``flux="pairs"``, (N d, N): the scheme's own (blended with
+        -M <grad p> where ``own_smooth``, :func:`anisph.system.flux.blended_flux_operator`), else
+        read from the pair coefficients of L (:func:`anisph.system.flux.pair_flux_operator`)."""
+        if self.own_flux is None:
+            return pair_flux_operator(self.L, geometry.cloud.points)
+        if self.own_smooth is None:
+            return self.own_flux
+        return blended_flux_operator(geometry, mobility, self.own_flux, self.own_smooth)
+
 
 def kernel_pairs_needed(module: Any, disc: Discretisation, any_neumann: bool) -> bool:
     """Whether the kernel's pairs are needed: a scheme with its own connectivity (voronoi) needs
@@ -107,10 +117,6 @@ def assemble_system(
     say : progress lines
     """
 
-    def report(line: str) -> None:
-        if say is not None:
-            say(line)
-
     t0 = time.perf_counter()
     kwargs = dict(disc.options)
     kwargs.update(options or {})
@@ -121,8 +127,7 @@ def assemble_system(
         and (disc.flux != "pairs" or getattr(module, "OWN_PAIR_FLUX", False))
         and "boundary" not in disc.options
     ):
-        boundary: BoxBoundary = box_boundary(problem, box)
-        kwargs["boundary"] = boundary
+        kwargs["boundary"] = box_boundary(problem, box)
     info: dict[str, Any] = {}
     build = module.operator if matrix_free else module.assemble
     L = build(geometry, problem.mobility, info=info, progress=say, **kwargs)
@@ -136,8 +141,9 @@ def assemble_system(
     unassembled = not sp.issparse(L)
     if timings is not None:
         timings["assembly"] = time.perf_counter() - t0
-        form = "matrix-free" if unassembled else f"nnz {L.nnz}"
-        report(f"assembly ({disc.scheme}): {form} in {timings['assembly']:.2f} s")
+        if say is not None:
+            form = "matrix-free" if unassembled else f"nnz {L.nnz}"
+            say(f"assembly ({disc.scheme}): {form} in {timings['assembly']:.2f} s")
 
     t0 = time.perf_counter()
     R = None

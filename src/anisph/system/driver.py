@@ -45,7 +45,7 @@ from ..operators import AUTO, scheme_module
 from ..operators.auto import choose as choose_scheme
 from .assembled import assemble_system, kernel_pairs_needed
 from .boundary import SystemOperator, system
-from .flux import blended_flux_operator, flux_operator, flux_values, pair_flux_operator
+from .flux import flux_operator, flux_values
 from .options import Discretisation, SolverOptions, merged
 from .problem import Problem
 from .solution import Solution
@@ -351,10 +351,7 @@ def solve(
     outflow = volumes * (problem.source_values + Lp)
     mobility = problem.mobility_values
     if disc.flux == "pairs":
-        own_flux = built.own_flux
-        F = own_flux if own_flux is not None else pair_flux_operator(L, geometry.cloud.points)
-        if own_flux is not None and built.own_smooth is not None:
-            F = blended_flux_operator(geometry, mobility, own_flux, built.own_smooth)
+        F = built.pair_flux(geometry, mobility)
         u = (F @ p).reshape(n, -1)
         del L
     else:
