@@ -337,23 +337,24 @@ def fit(
     rows_fit = posed | ring
     free_end = rows_fit | (dirichlet & ~bad)
     free = free_end[a] & free_end[b] & (rows_fit[a] | rows_fit[b])
+    # Both directions of every pair: rows a then b, with their effective displacements.
+    row = np.concatenate([a, b])
+    w = np.vstack([w_ab, w_ba])
     t = t0
     residual, kept = np.zeros(0), np.zeros(0, dtype=bool)
     if posed.any():
         # Pairs of an owned particle only: a part's cells of two ghosts may be cut by its edge.
         free &= owned[a] | owned[b]
-        problem = _problem(ids, owned, a, b, t0, w_ab, w_ba, rows_fit, ring, free, d)
+        problem = _problem(ids, owned, row, w, t0, rows_fit, ring, free)
         t_free, equations, residual, kept = solver(problem)
         t = t0.copy()
         t[free] = t_free
         # The rows the solver dropped (inexact) keep the series transmissibilities.
         rows_fit &= np.isin(ids, equations[kept] // d)
-        free &= np.abs(t - t0) > 0
-    row = np.concatenate([a, b])
-    w = np.vstack([w_ab, w_ba])
+    changed = np.abs(t - t0) > EXACT * t0
     # Boundary particles with a fitted pair lose their face fluxes' meaning too.
     flux_rows = rows_fit.copy()
-    flux_rows[a[free]] = flux_rows[b[free]] = True
+    flux_rows[a[changed]] = flux_rows[b[changed]] = True
     flux = (
         _gradient_rows(row, np.concatenate([b, a]), w, tensors, flux_rows, n)
         if flux_rows.any()
@@ -366,7 +367,7 @@ def fit(
         "ring": int((rows_fit & ~has_jump & owned).sum()),
         "first_order": int((has_jump & ~rows_fit & ~boundary & owned).sum()),
         "pairs": int(free.sum()),
-        "changed": int((np.abs(t - t0) > EXACT * t0).sum()),
+        "changed": int(changed.sum()),
         "residual": float(worst.max()) if len(worst) else 0.0,
     }
     return Fit(t, flux, flux_rows, report)
@@ -375,24 +376,21 @@ def fit(
 def _problem(
     ids: NDArray[np.int64],
     owned: NDArray[np.bool_],
-    a: NDArray[np.int64],
-    b: NDArray[np.int64],
+    row: NDArray[np.int64],
+    w: NDArray[np.float64],
     t0: NDArray[np.float64],
-    w_ab: NDArray[np.float64],
-    w_ba: NDArray[np.float64],
     rows_fit: NDArray[np.bool_],
     ring: NDArray[np.bool_],
     free: NDArray[np.bool_],
-    d: int,
 ) -> FitProblem:
     """The equations sum_J T_IJ w_IJ = target_I of the owned fitted rows (0 at a jump, the series
-    moment at a neighbour) in the free pairs, the fixed pairs' terms moved to the right."""
-    n = len(ids)
-    row = np.concatenate([a, b])
-    w = np.vstack([w_ab, w_ba])
+    moment at a neighbour) in the free pairs, the fixed pairs' terms moved to the right; ``row``
+    and ``w`` list both directions of the P pairs (rows a then b)."""
+    n, d = len(ids), w.shape[1]
+    n_pairs = len(t0)
     tt = np.concatenate([t0, t0])
     is_free = np.concatenate([free, free])
-    pair = np.concatenate([np.arange(len(a)), np.arange(len(a))])
+    pair = np.tile(np.arange(n_pairs), 2)
     mine = rows_fit[row] & owned[row]
     target = np.zeros((n, d))
     np.add.at(target, row[ring[row]], tt[ring[row], None] * w[ring[row]])
@@ -402,12 +400,13 @@ def _problem(
     posed_rows = np.nonzero(rows_fit & owned)[0]
     posed_rows = posed_rows[np.argsort(ids[posed_rows], kind="stable")]
     free_pairs = np.nonzero(free)[0]
-    col_of = np.full(len(a), -1, dtype=np.int64)
+    col_of = np.full(n_pairs, -1, dtype=np.int64)
     col_of[free_pairs] = np.arange(len(free_pairs))
     enter = mine & is_free
     comp = np.arange(d)
+    ends = np.stack([row[free_pairs], row[n_pairs + free_pairs]], axis=1)
     return FitProblem(
-        keys=np.sort(np.stack([ids[a[free_pairs]], ids[b[free_pairs]]], axis=1), axis=1),
+        keys=np.sort(ids[ends], axis=1),
         t0=t0[free_pairs],
         rows=(ids[row[enter]][:, None] * d + comp).ravel(),
         cols=np.repeat(col_of[pair[enter]], d),

@@ -147,8 +147,8 @@ class Frame:
         :func:`lattice_cells`)
     ids, owned : the part's particles' global numbers and those whose rows it owns (the jump
         fit's equations, :func:`anisph.operators.jump_fit.fit`); None: all, numbered in order
-    fit_solver : solves the jump fit's linear program of the whole cloud from the parts' pieces
-        (None: :func:`anisph.operators.jump_fit.solve_fit` on this part's)
+    fit_solver : solves the jump fit's least-change problem of the whole cloud from the parts'
+        pieces (None: :func:`anisph.operators.jump_fit.solve_fit` on this part's)
     """
 
     metric: NDArray[np.float64]
@@ -320,7 +320,7 @@ def assemble(
             several,
             cloud.spacing,
             cloud.boundary,
-            cloud.boundary & (_patch_conditions(boundary, pts) == DIRICHLET),
+            _dirichlet_particles(boundary, pts, cloud.boundary),
             with_patch,
             ids=None if frame is None else frame.ids,
             owned=None if frame is None else frame.owned,
@@ -799,6 +799,15 @@ def _patch_conditions(boundary: BoxBoundary | None, at: NDArray[np.float64]) -> 
     listed = dist <= BOX_TOLERANCE * float(np.max(boundary.upper - boundary.lower))
     kind[listed] = boundary.condition[index[listed]]
     return kind
+
+
+def _dirichlet_particles(
+    boundary: BoxBoundary | None, pts: NDArray[np.float64], on_boundary: NDArray[np.bool_]
+) -> NDArray[np.bool_]:
+    """The boundary particles whose condition (``boundary``) is a prescribed value, (N,)."""
+    out = np.zeros(len(pts), dtype=bool)
+    out[on_boundary] = _patch_conditions(boundary, pts[on_boundary]) == DIRICHLET
+    return out
 
 
 def _dirichlet_at(boundary: BoxBoundary, points: NDArray[np.float64]) -> NDArray[np.float64]:
