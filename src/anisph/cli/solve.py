@@ -125,33 +125,18 @@ def summary(
     info = solution.info
     problem = solution.problem
     cloud = solution.cloud
-    out: dict[str, Any] = {
-        "case": case.name,
-        "case_file": str(case.path),
-        "description": case.description,
-        "cloud": {
-            "source": case.cloud_source,
-            "n": cloud.n,
-            "dim": cloud.dim,
-            "boundary": int(cloud.boundary.sum()),
-            "dirichlet": int(problem.dirichlet_mask.sum()),
-            "neumann": int(problem.neumann_mask.sum()),
-            "spacing": cloud.spacing,
-            "volumes": cloud.volume_method,
-        },
-        "scheme": {
-            key: info[key]
-            for key in ("scheme", "eta", "kernel", "h", "gradient", "flux_method")
-            if key in info
-        },
-        "discretisation": case.discretisation.summary(),
-        "solver_options": case.solver_options.summary(),
-        "sizes": {"n": info.get("n"), "pairs": info.get("pairs"), "nnz": info.get("nnz")},
-        "solver": {key: info[key] for key in ("solver", "iterations", "residual") if key in info},
-        "timings": {**info.get("timings", {}), **timings},
-        "pressure": {"min": float(solution.pressure.min()), "max": float(solution.pressure.max())},
-        "files": files,
+    counts = {
+        "n": cloud.n,
+        "dim": cloud.dim,
+        "boundary": int(cloud.boundary.sum()),
+        "dirichlet": int(problem.dirichlet_mask.sum()),
+        "neumann": int(problem.neumann_mask.sum()),
+        "spacing": cloud.spacing,
+        "volumes": cloud.volume_method,
     }
+    pressure = {"min": float(solution.pressure.min()), "max": float(solution.pressure.max())}
+    out = _record(case, info, counts, ("solver", "iterations", "residual"), {}, pressure)
+    out.update(timings={**info.get("timings", {}), **timings}, files=files)
     if problem.exact_pressure is not None or problem.exact_flux is not None:
         out["errors"] = errors(solution)
     if case.dirichlet_sides:
@@ -315,45 +300,27 @@ def _parallel_summary(
         int(problem.cloud.boundary.sum()),
     ]
     dirichlet, neumann, boundary = (comm.allreduce(c) for c in counts)
-    out: dict[str, Any] = {
-        "case": case.name,
-        "case_file": str(case.path),
-        "description": case.description,
-        "cloud": {
-            "source": case.cloud_source,
-            "n": part.n,
-            "dim": part.dim,
-            "boundary": boundary,
-            "dirichlet": dirichlet,
-            "neumann": neumann,
-            "spacing": part.spacing,
-            "volumes": part.volume_method,
-        },
-        "scheme": {
-            key: info[key]
-            for key in ("scheme", "eta", "kernel", "h", "gradient", "flux_method")
-            if key in info
-        },
-        "discretisation": case.discretisation.summary(),
-        "solver_options": case.solver_options.summary(),
-        "sizes": {"n": info.get("n"), "pairs": info.get("pairs"), "nnz": info.get("nnz")},
-        "solver": {
-            key: info[key]
-            for key in ("solver", "iterations", "residual", "converged_reason")
-            if key in info
-        },
-        "parallel": {
-            key: info[key]
-            for key in ("ranks", "owned", "ghosts", "halo_width", "peak_memory_mb")
-            if key in info
-        },
-        "timings": {**info.get("timings", {}), **timings},
-        "pressure": {
-            "min": comm.allreduce(float(solution.pressure.min(initial=np.inf)), op=_op("MIN")),
-            "max": comm.allreduce(float(solution.pressure.max(initial=-np.inf)), op=_op("MAX")),
-        },
-        "files": files,
+    cloud = {
+        "n": part.n,
+        "dim": part.dim,
+        "boundary": boundary,
+        "dirichlet": dirichlet,
+        "neumann": neumann,
+        "spacing": part.spacing,
+        "volumes": part.volume_method,
     }
+    parallel = {
+        key: info[key]
+        for key in ("ranks", "owned", "ghosts", "halo_width", "peak_memory_mb")
+        if key in info
+    }
+    pressure = {
+        "min": comm.allreduce(float(solution.pressure.min(initial=np.inf)), op=_op("MIN")),
+        "max": comm.allreduce(float(solution.pressure.max(initial=-np.inf)), op=_op("MAX")),
+    }
+    solver = ("solver", "iterations", "residual", "converged_reason")
+    out = _record(case, info, cloud, solver, {"parallel": parallel}, pressure)
+    out.update(timings={**info.get("timings", {}), **timings}, files=files)
     if problem.exact_pressure is not None or problem.exact_flux is not None:
         out["errors"] = solution.errors()
     if case.dirichlet_sides:
@@ -367,6 +334,35 @@ def _parallel_summary(
         except ValueError:
             out["side_fluxes"] = None
     return out
+
+
+def _record(
+    case: Any,
+    info: dict[str, Any],
+    cloud: dict[str, Any],
+    solver: tuple[str, ...],
+    extra: dict[str, Any],
+    pressure: dict[str, float],
+) -> dict[str, Any]:
+    """The summary's fields that both backends write the same way: case, cloud, scheme, the
+    case file's options, sizes, the ``solver`` keys of info, ``extra``, the pressure range."""
+    return {
+        "case": case.name,
+        "case_file": str(case.path),
+        "description": case.description,
+        "cloud": {"source": case.cloud_source, **cloud},
+        "scheme": {
+            key: info[key]
+            for key in ("scheme", "eta", "kernel", "h", "gradient", "flux_method")
+            if key in info
+        },
+        "discretisation": case.discretisation.summary(),
+        "solver_options": case.solver_options.summary(),
+        "sizes": {"n": info.get("n"), "pairs": info.get("pairs"), "nnz": info.get("nnz")},
+        "solver": {key: info[key] for key in solver if key in info},
+        **extra,
+        "pressure": pressure,
+    }
 
 
 def _op(name: str) -> Any:
