@@ -48,6 +48,7 @@ import anisph
 from anisph.core.cloud import jitter, lattice
 from anisph.core.sph import Geometry
 from anisph.operators import assemble, mfdm, positive
+from anisph.operators.positive.moments import _monomials
 from anisph.system.box import box_boundary
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -94,7 +95,7 @@ def reference_rate(geometry: Geometry, tensor: np.ndarray, sample: int) -> float
     start = time.perf_counter()
     for i in rows:
         e = pairs.x[pairs.indptr[i] : pairs.indptr[i + 1]] / dx
-        a = positive._monomials(e, index).T
+        a = _monomials(e, index).T
         cost = np.linalg.norm(e, axis=1) ** 3
         linprog(cost, A_eq=a, b_eq=rhs, bounds=(0, None), method="highs")
     return len(rows) / (time.perf_counter() - start)

@@ -97,7 +97,7 @@ def worker(spec: dict) -> dict:
 
     def build(geo: Geometry):
         return (
-            lukyanov_vuik.operator(geo, mobility)
+            lukyanov_vuik.SCHEME.operator(geo, mobility, lukyanov_vuik.SCHEME.options()).operator
             if matrix_free
             else anisph.assemble(scheme, geo, mobility)
         )

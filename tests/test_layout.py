@@ -15,7 +15,7 @@ TESTS = ROOT / "tests"
 LAYERS = ("core", "operators", "system", "io", "reference", "cases", "analysis", "parallel", "cli")
 """The data flow: a module of LAYERS[k] may import from LAYERS[0..k] only."""
 
-FACADE = ("__init__", "__main__", "_moved")
+FACADE = ("__init__", "__main__")
 """Top-level modules: the public API re-exports everything, the entry point runs the command
 line."""
 

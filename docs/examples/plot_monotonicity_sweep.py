@@ -26,7 +26,8 @@ for s, scheme in enumerate(result.schemes):
     )
 
 # %%
-# Brookshaw (monotone, inconsistent for full tensors) against the talk's scheme (consistent, with
-# wrong-sign entries): the share of positive off-diagonals and the overshoot per ratio and angle.
+# Brookshaw (monotone, inconsistent for full tensors) against the Lukyanov-Vuik scheme
+# (consistent, with wrong-sign entries): the share of positive off-diagonals and the overshoot per
+# ratio and angle.
 brookshaw = sweep_heatmap(result, "brookshaw")
 lukyanov_vuik = sweep_heatmap(result, "lukyanov-vuik")

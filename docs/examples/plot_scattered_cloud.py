@@ -29,7 +29,8 @@ cloud = anisph.ParticleCloud(points, boundary=boundary, spacing=edge.spacing, no
 print(cloud)
 
 # %%
-# Solve with every default (lukyanov-vuik at eta = 2, the quadratic-exact gradient) and measure.
+# Solve with every default (scheme "auto": full-moment for this smooth tensor; eta = 2, the
+# quadratic-exact gradient) and measure.
 case = anisph.cases.get_case("seed", tensor="N")
 solution = anisph.solve(case.problem(cloud))
 print(solution)

@@ -1,12 +1,14 @@
 """
-The talk's convergence table
-============================
+The Lukyanov-Vuik convergence table
+===================================
 
 The seed problem p = sin(pi x) sin(pi y) on the unit square with Dirichlet data, tensors
 D = diag(2, 1) and N = [[1.5, .5], [.5, 1.5]], on the uniform lattice and on clouds jittered by
 0.1 dx (weak) and 0.3 dx (high), with the Lukyanov-Vuik scheme at eta = 2: the errors at levels
 n = 20, 40, 80 ((n + 1)^2 particles, dx = 1/n) fitted as e = C h^alpha with h = dx. This is what
-``anisph run`` computes; the talk's rates stand beside ours.
+``anisph run`` computes; the rates of the Lukyanov-Vuik talk (A. Lukyanov and K. Vuik, "Meshless
+Discretization of Generalized Laplace Operator For Anisotropic Heterogeneous Media", 2015) stand
+beside anisph's.
 """
 
 # %%

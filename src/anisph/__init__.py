@@ -11,9 +11,10 @@ files), ``analysis`` (errors, convergence, monotonicity), ``cli`` (the ``anisph`
 The names below are the public API.
 """
 
+import sys
 from importlib.metadata import PackageNotFoundError, version
 
-from . import _moved, cases, reference
+from . import cases, reference
 from .analysis import monotonicity
 from .analysis.errors import errors
 from .cases.casefile import load_case
@@ -37,17 +38,11 @@ try:
 except PackageNotFoundError:  # running from a source tree without installation
     __version__ = "0.0.0+unknown"
 
-_moved.install()
-
-
-def __getattr__(name: str) -> object:
-    # anisph.study was a top-level name of the first release.
-    if name == "study":
-        import importlib
-
-        _moved.warn_moved("anisph.study", "anisph.analysis.convergence")
-        return importlib.import_module("anisph.analysis.convergence")
-    raise AttributeError(f"module 'anisph' has no attribute {name!r}")
+# The API's module names (anisph.sph, anisph.kernels, anisph.monotonicity) are their homes, so
+# that ``from anisph.sph import gradient_matrix`` works as ``anisph.sph.gradient_matrix`` does.
+for _name, _module in (("sph", sph), ("kernels", kernels), ("monotonicity", monotonicity)):
+    sys.modules.setdefault(f"{__name__}.{_name}", _module)
+del _name, _module
 
 
 __all__ = [

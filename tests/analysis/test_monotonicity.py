@@ -501,3 +501,28 @@ def test_dmp_reports_the_extremes_of_a_non_monotone_solution():
 def test_identity_rows_rejects_bad_mask():
     with pytest.raises(ValueError, match="rows must be a bool mask"):
         mono.identity_rows(laplacian_1d(4), np.ones(4))
+
+
+def test_analyse_case_measures_the_scheme_it_is_given():
+    disc = anisph.Discretisation(scheme="brookshaw")
+    report, solution, check = mono.analyse_case("fvca5-3", 8, discretisation=disc)
+    assert solution.problem.cloud.n == 81 and report["particles"] == 81
+    assert report["scheme"] == "brookshaw" and "auto" not in report
+    # Brookshaw's pair sum is a Z-matrix with Dirichlet rows: an M-matrix, inside the data's bounds.
+    assert report["is_m_matrix"] is True and report["wrong_sign_count"] == 0
+    free = ~solution.problem.dirichlet_mask
+    assert (check.umin, check.umax) == (
+        solution.pressure[free].min(),
+        solution.pressure[free].max(),
+    )
+    assert 0.0 <= check.umin and check.umax <= 1.0 and report["violations"] == 0
+    assert report["bouchon"] is None and report["mfdm"] is None
+
+
+def test_analyse_case_checks_its_arguments():
+    with pytest.raises(ValueError, match="case 'seed' is unknown"):
+        mono.analyse_case("seed", 8)
+    with pytest.raises(ValueError, match="n must be an integer >= 4"):
+        mono.analyse_case("fvca5-3", 3)
+    with pytest.raises(ValueError, match="dense_check needs at most"):
+        mono.analyse_case("fvca5-3", 64, dense_check=True)

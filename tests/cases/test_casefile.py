@@ -311,6 +311,19 @@ def test_scheme_options_are_checked_and_passed(tmp_path):
         load_case(_case(tmp_path, text.replace('mean = "arithmetic"', "eta = 2.0"), "c.toml"))
 
 
+def test_scheme_auto_is_accepted_and_chosen_at_the_solve(tmp_path):
+    case = load_case(_case(tmp_path, BASE + '\n[scheme]\nname = "auto"\neta = 1.5\n'))
+    assert case.discretisation == anisph.Discretisation(scheme="auto", eta=1.5)
+    solution = case.solve()
+    chosen = solution.info["auto"]["scheme"]
+    assert chosen in anisph.SCHEMES and solution.info["scheme"] == chosen
+    named = anisph.solve(case.problem, scheme=chosen, eta=1.5)
+    np.testing.assert_array_equal(solution.pressure, named.pressure)
+    # Left out, the scheme is the library's default: the same file without the key.
+    default = load_case(_case(tmp_path, BASE + "\n[scheme]\neta = 1.5\n", "default.toml"))
+    assert default.discretisation.scheme == anisph.Discretisation().scheme
+
+
 UNSAFE = [
     "__import__('os')",
     "().__class__",
@@ -725,7 +738,7 @@ def test_grid_cloud_options(tmp_path):
         ),
         (
             ('flux = "pairs"', 'flux = "magic"'),
-            r"\[scheme\] flux: must be one of sph, quadratic, pairs",
+            r"\[scheme\] flux: must be one of quadratic, sph, pairs",
         ),
         (
             ('flux = "pairs"', 'gradient = "pairs"'),

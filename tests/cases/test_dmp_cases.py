@@ -157,10 +157,3 @@ def test_wells_brookshaw_respects_the_bounds():
     assert (
         0.0 < d.umin < d.umax < 1.0
     )  # strictly inside: every unknown row is chained to both wells
-
-
-def test_old_names_of_the_monotonicity_module():
-    with pytest.warns(DeprecationWarning, match="moved to anisph.cases.fvca5"):
-        assert anisph.monotonicity.fvca5_test3_dirichlet is fvca5_test3_dirichlet
-    with pytest.raises(AttributeError, match=r"get_case\("):
-        _ = anisph.monotonicity.wells_case

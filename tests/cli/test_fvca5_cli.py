@@ -1,5 +1,5 @@
 """``anisph fvca5``: the --json schema, the files (JSON, Markdown, figures), the summary on stdout,
-bad arguments (exit code 2)."""
+the library's defaults where an option is left out, bad arguments (exit code 2)."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import json
 import matplotlib.image
 import pytest
 
+from anisph.analysis.fvca5 import fvca5_report
 from anisph.cli import main
 
 SMALL = ["--schemes", "brookshaw,voronoi", "--sizes", "8,16"]
@@ -79,6 +80,25 @@ def test_test_4_has_no_mesh_family(tmp_path, capsys):
     assert "mesh5" in data["skipped"][0]["reason"]
 
 
+def test_left_out_options_are_the_library_defaults(tmp_path, capsys):
+    # Neither eta, kernel, solver, tol, jitter nor seed given: the command must measure what
+    # fvca5_report measures with none of them (the jitter family depends on all of them).
+    argv = ["fvca5", "--tests", "1.1", "--schemes", "brookshaw", "--clouds", "jitter"]
+    assert main([*argv, "--sizes", "8,16", "-o", str(tmp_path), "--json", "-q"]) == 0
+    data = _strict(capsys.readouterr().out)
+    library = fvca5_report(tests=["1.1"], schemes=["brookshaw"], clouds=["jitter"], sizes=[8, 16])
+    expected = _strict(json.dumps(library.to_dict()))
+    assert data["settings"] == expected["settings"]
+
+    def numbers(rows):
+        return [{k: v for k, v in row.items() if k != "seconds"} for row in rows]
+
+    assert len(data["rows"]) == 2
+    assert numbers(data["rows"]) == numbers(expected["rows"])
+    assert all(row["status"] == "ok" and row["erl2"] > 0 for row in data["rows"])
+    assert data["rates"] == expected["rates"]
+
+
 def test_help_lists_tests_and_examples(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["fvca5", "--help"])
@@ -100,14 +120,28 @@ def test_help_lists_tests_and_examples(capsys):
         (["--sizes", "2,8"], "distinct integers >= 4"),
         (["--jitter", "0.7"], "--jitter must lie in"),
         (["--eta", "-1"], "eta"),
-        (["--kernel", "box"], "kernel 'box' is unknown"),
-        (["--solver", "magic"], "solver"),
+        (["--tol", "2"], "tol must lie in (0, 1)"),
     ],
 )
 def test_bad_arguments_exit_2(tmp_path, capsys, argv, message):
     assert main(["fvca5", *argv, "-o", str(tmp_path / "x"), "-q"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("anisph fvca5: error:") and message in err
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--kernel", "box"], "argument --kernel: invalid choice: 'box'"),
+        (["--solver", "magic"], "argument --solver: invalid choice: 'magic'"),
+    ],
+)
+def test_names_outside_the_choices_exit_2(tmp_path, capsys, argv, message):
+    with pytest.raises(SystemExit) as exc:
+        main(["fvca5", *argv, "-o", str(tmp_path / "x"), "-q"])
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
 
 

@@ -8,7 +8,10 @@ import json
 import matplotlib.image
 import pytest
 
+import anisph
 from anisph import AnisphWarning
+from anisph.analysis.monotonicity import analyse_case
+from anisph.cases import get_case
 from anisph.cli import main
 
 API_KEYS = ("case", "scheme", "umin", "umax", "wrong_sign_fraction", "is_m_matrix")
@@ -139,6 +142,34 @@ def test_wells_text_report(tmp_path, capsys):
     ):
         assert word in captured.out, word
     _assert_png(tmp_path / "monotonicity_wells_schwaiger.png")
+
+
+def test_options_left_out_give_the_librarys_defaults(tmp_path, capsys):
+    assert main(["monotonicity", "--n", "8", "-o", str(tmp_path), "--json", "-q"]) == 0
+    data = _strict(capsys.readouterr().out)
+    # The library with no options on the same case: anisph.solve, and analyse_case.
+    problem = get_case("fvca5-3").problem(anisph.lattice((9, 9)))
+    solution = anisph.solve(problem)
+    free = ~problem.dirichlet_mask
+    assert data["case"] == "fvca5-3"
+    # The scheme that ran is reported, not "auto"; the choice comes beside it.
+    assert data["scheme"] == solution.info["scheme"] != "auto"
+    assert data["auto"] == solution.info["auto"]
+    assert data["solver"] == solution.info["solver"]
+    assert (data["umin"], data["umax"]) == (
+        solution.pressure[free].min(),
+        solution.pressure[free].max(),
+    )
+    assert data["eta"] == anisph.Discretisation().eta
+    report = analyse_case("fvca5-3", 8).report
+    for key in ("scheme", "auto", "solver", "umin", "umax", "wrong_sign_fraction", "is_m_matrix"):
+        assert data[key] == report[key], key
+    assert data["files"] == [str(tmp_path / f"monotonicity_fvca5-3_{data['scheme']}.png")]
+    # Named explicitly, auto is the same choice; the text report names it.
+    assert main(["monotonicity", "--scheme", "auto", "--n", "8", "-o", str(tmp_path), "-q"]) == 0
+    text = capsys.readouterr().out
+    assert f"fvca5-3, {data['scheme']}: n = 8" in text
+    assert f"scheme auto: {data['scheme']} ({data['auto']['reason']})" in text
 
 
 def test_progress_goes_to_stderr_and_json_alone_to_stdout(tmp_path, capsys):

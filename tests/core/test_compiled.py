@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -9,6 +10,8 @@ import scipy.sparse as sp
 import anisph
 from anisph.core import compiled
 from anisph.core.cloud import jitter, lattice
+from anisph.core.compiled import runtime
+from anisph.core.compiled.inverses import symmetric_inverse
 from anisph.core.neighbours import neighbour_pairs
 from anisph.core.sph import Geometry
 from anisph.core.tensors import TensorField
@@ -76,7 +79,7 @@ def test_symmetric_inverse_matches_lapack(k: int) -> None:
     b = rng.standard_normal((200, k, k))
     # Condition numbers from 1 to ~1e8.
     a = b @ b.transpose(0, 2, 1) + np.logspace(-6, 1, 200)[:, None, None] * np.eye(k)
-    inv, ratio = compiled.symmetric_inverse(a)
+    inv, ratio = symmetric_inverse(a)
     lam = np.linalg.eigvalsh(a)
     np.testing.assert_allclose(ratio, lam[:, 0] / lam[:, -1], rtol=1e-8, atol=0)
     want = np.linalg.inv(a)
@@ -85,7 +88,7 @@ def test_symmetric_inverse_matches_lapack(k: int) -> None:
     np.testing.assert_allclose(inv @ a, np.broadcast_to(np.eye(k), a.shape), atol=1e-6)
     singular = np.zeros((2, k, k))
     singular[0, 0, 0] = 1.0  # rank one
-    _, ratio = compiled.symmetric_inverse(singular)
+    _, ratio = symmetric_inverse(singular)
     np.testing.assert_array_equal(ratio, [0.0, 0.0])
 
 
@@ -150,7 +153,9 @@ def test_fused_pair_kernels_match(cloud, kernel: str, numpy_path) -> None:
 def test_fused_path_never_lays_out_offsets() -> None:
     cloud = CLOUDS[0]
     geo = Geometry(cloud, eta=2.0, gradient="quadratic")
-    L = lukyanov_vuik.operator(geo, TensorField.constant([[1.5, 0.5], [0.5, 1.5]]))
+    L = lukyanov_vuik.SCHEME.operator(
+        geo, TensorField.constant([[1.5, 0.5], [0.5, 1.5]]), lukyanov_vuik.SCHEME.options()
+    ).operator
     L.compact()
     L @ np.ones(cloud.n)
     # Offsets, distances and row indices are 28 bytes per pair: the compiled LV path recomputes
@@ -321,14 +326,16 @@ def test_threaded_chunks_give_the_answer_of_one_chunk(monkeypatch: pytest.Monkey
             geo.least_squares_gradient_weights,
             geo.sph_gradient_weights,
             geo.gradient_matrix.toarray(),
-            lukyanov_vuik.assemble(geo, TensorField.constant([[1.5, 0.5], [0.5, 1.5]])).toarray(),
+            anisph.assemble(
+                "lukyanov-vuik", geo, TensorField.constant([[1.5, 0.5], [0.5, 1.5]])
+            ).toarray(),
             anisph.shepard_volumes(cloud.points, 0.1),
         )
         return sol.pressure, ops
 
     p_one, ops_one = run()
-    monkeypatch.setattr(compiled, "THREADED_MIN", 1)
-    monkeypatch.setattr(compiled.numba.config, "NUMBA_NUM_THREADS", 2)
+    monkeypatch.setattr(runtime, "THREADED_MIN", 1)
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", 2)
     p_many, ops_many = run()
     np.testing.assert_allclose(p_many, p_one, rtol=0, atol=1e-10)
     for many, one in zip(ops_many, ops_one):

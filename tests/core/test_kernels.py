@@ -190,13 +190,11 @@ def test_get_kernel() -> None:
 @pytest.mark.parametrize("dim", [1, 2, 3])
 def test_compiled_pair_kernels_evaluate_the_same_formulas(name: str, dim: int) -> None:
     # The shape functions are written once (anisph.core.kernels) and compiled for scalars.
-    from anisph.core import compiled
+    from anisph.core.compiled.shapes import KERNEL_CODES, _shape
 
     kernel = get_kernel(name, dim)
     z = np.concatenate([np.linspace(0.0, 2.5, 251), [1.0 - 1e-12, 1.0, 1.0 + 1e-12, 2.0]])
-    compiled_values = np.array(
-        [compiled._shape(float(v), compiled.KERNEL_CODES[name], dim) for v in z]
-    )
+    compiled_values = np.array([_shape(float(v), KERNEL_CODES[name], dim) for v in z])
     np.testing.assert_array_equal(compiled_values[:, 0], kernel._shape(z))
     np.testing.assert_array_equal(compiled_values[:, 1], kernel._shape_dz_over_z(z))
     # ... which are the piecewise polynomials of the docstrings (f'(z)/z = 0 from z = 2 on).

@@ -37,7 +37,11 @@ def make_cloud(distribution: str, dim: int) -> ParticleCloud:
 
 @cache
 def make_geometry(distribution: str, dim: int, kernel: str) -> Geometry:
-    return Geometry(make_cloud(distribution, dim), eta=2.0, kernel=kernel)
+    return Geometry(make_cloud(distribution, dim), eta=2.0, kernel=kernel, gradient=CORRECTED)
+
+
+CORRECTED = "sph"
+"""The corrected SPH gradient this module tests (Geometry's default is the quadratic fit)."""
 
 
 def cases():
@@ -132,7 +136,7 @@ def test_gradient_matrix_agrees_with_gradient_on_arbitrary_fields(dim: int) -> N
 @pytest.mark.parametrize("dim", DIMS)
 def test_module_functions_match_geometry(dim: int) -> None:
     cloud = make_cloud("smooth", dim)
-    geo = Geometry(cloud, eta=1.6, kernel="wendland")
+    geo = Geometry(cloud, eta=1.6, kernel="wendland", gradient=CORRECTED)
     assert (gradient_matrix(cloud, 1.6, "wendland") != geo.gradient_matrix).nnz == 0
     assert (divergence_matrix(cloud, 1.6, "wendland") != geo.divergence_matrix).nnz == 0
 
@@ -165,7 +169,7 @@ def interior_mask(cloud: ParticleCloud, h: float) -> np.ndarray:
 @pytest.mark.parametrize("dim", DIMS)
 def test_moments_on_lattice(dim: int, kernel: str) -> None:
     cloud = lattice({1: (41,), 2: (21, 21), 3: (13, 13, 13)}[dim])
-    geo = Geometry(cloud, kernel=kernel)
+    geo = Geometry(cloud, kernel=kernel, gradient=CORRECTED)
     deep = interior_mask(cloud, geo.h)
     assert deep.sum() > 0
     scale = pair_sum(geo, geo.vf * geo.pairs.r)  # sum_J V_J F_IJ |x_IJ|, the size of N_I's terms
@@ -196,7 +200,7 @@ def test_interpolation_and_shepard() -> None:
 
 def test_cached_quantities_and_repr() -> None:
     cloud = make_cloud("lattice", 2)
-    geo = Geometry(cloud, eta=1.5, kernel="wendland")
+    geo = Geometry(cloud, eta=1.5, kernel="wendland", gradient=CORRECTED)
     assert geo.h == pytest.approx(1.5 * cloud.spacing)
     assert geo.pairs is geo.pairs and geo.gradient_matrix is geo.gradient_matrix
     assert geo.pairs.radius == pytest.approx(3.0 * cloud.spacing)
@@ -217,7 +221,7 @@ def test_isolated_particle_is_reported_by_index() -> None:
     cloud = ParticleCloud(
         pts, volumes=np.append(base.volumes, base.volumes[-1]), spacing=base.spacing
     )
-    geo = Geometry(cloud)
+    geo = Geometry(cloud, gradient=CORRECTED)
     with pytest.raises(
         ValueError, match=r"1 particle\(s\).*particle 81 at \[10\.0, 10\.0\] with 0 neighbours"
     ):
@@ -232,7 +236,7 @@ def test_collinear_cloud_in_2d_is_reported(direction) -> None:
     pts = t[:, None] * np.asarray(direction)[None, :]
     cloud = ParticleCloud(pts, volumes=np.full(30, 1.0 / 29), spacing=1.0 / 29)
     with pytest.raises(ValueError, match=r"30 particle\(s\).*particle 0 at \[0\.0, 0\.0\]"):
-        _ = Geometry(cloud).correction_inverse
+        _ = Geometry(cloud, gradient=CORRECTED).correction_inverse
 
 
 def test_coplanar_cloud_in_3d_is_reported() -> None:
@@ -240,7 +244,7 @@ def test_coplanar_cloud_in_3d_is_reported() -> None:
     pts = np.column_stack([base.points, np.zeros(base.n)])
     cloud = ParticleCloud(pts, volumes=base.volumes, spacing=base.spacing)
     with pytest.raises(ValueError, match=r"36 particle\(s\)"):
-        _ = Geometry(cloud).gradient_matrix
+        _ = Geometry(cloud, gradient=CORRECTED).gradient_matrix
 
 
 def test_batched_inverse() -> None:
@@ -267,15 +271,15 @@ def test_batched_inverse() -> None:
 def test_geometry_error_paths() -> None:
     cloud = make_cloud("lattice", 2)
     with pytest.raises(TypeError, match="cloud"):
-        Geometry(cloud.points)  # type: ignore[arg-type]
+        Geometry(cloud.points, gradient=CORRECTED)  # type: ignore[arg-type]
     for eta in (0.0, -1.0, math.nan, math.inf):
         with pytest.raises(ValueError, match="eta"):
-            Geometry(cloud, eta=eta)
+            Geometry(cloud, eta=eta, gradient=CORRECTED)
     with pytest.raises(ValueError, match="kernel"):
-        Geometry(cloud, kernel="gauss")
+        Geometry(cloud, kernel="gauss", gradient=CORRECTED)
     with pytest.raises(ValueError, match="dimension"):
-        Geometry(cloud, kernel=get_kernel("cubic", 3))
-    geo = Geometry(cloud)
+        Geometry(cloud, kernel=get_kernel("cubic", 3), gradient=CORRECTED)
+    geo = Geometry(cloud, gradient=CORRECTED)
     with pytest.raises(ValueError, match="values"):
         geo.gradient(np.ones(cloud.n - 1))
     with pytest.raises(ValueError, match="values"):

@@ -13,7 +13,8 @@ from anisph.analysis.convergence import convergence_study, level_cloud
 from anisph.cases import get_case
 from anisph.cases.layered import LayeredCase
 from anisph.core.cloud import jitter, lattice
-from anisph.operators import jump_fit
+from anisph.core.sph import Geometry
+from anisph.operators import jump_fit, voronoi
 from anisph.operators.jump_fit import FLOOR, FitProblem, solve_fit
 
 
@@ -93,9 +94,10 @@ def test_a_curved_jump_stays_conservative_and_monotone():
 
 def test_the_fitted_transmissibilities_are_symmetric_and_positive():
     problem = _inclusion(25)
-    info: dict = {}
-    L = anisph.operators.assemble("voronoi", problem.cloud, problem.mobility, info=info)
-    VL = info["volumes"][:, None] * L.toarray()
+    built = voronoi.SCHEME.assemble(
+        Geometry(problem.cloud), problem.mobility, voronoi.VoronoiOptions()
+    )
+    VL = built.volumes[:, None] * built.matrix.toarray()
     np.testing.assert_allclose(VL, VL.T, atol=1e-12 * np.abs(VL).max())
     off = VL - np.diag(np.diag(VL))
     assert off.min() >= 0.0

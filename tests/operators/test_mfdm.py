@@ -21,12 +21,24 @@ from anisph.cases import get_case
 from anisph.core import compiled
 from anisph.core.exceptions import AnisphWarning
 from anisph.operators import assemble, mfdm, positive
+from anisph.operators.base import Assembly
+from anisph.operators.positive import reduction
 
 TENSOR_D = np.array([[2.0, 0.0], [0.0, 1.0]])
 TENSOR_N = np.array([[1.5, 0.5], [0.5, 1.5]])
 ROTATION_3D = np.linalg.qr(np.array([[1.0, 0.3, 0.2], [0.1, 1.0, 0.4], [0.3, 0.2, 1.0]]))[0]
 TENSOR_3D = ROTATION_3D @ np.diag([2.0, 1.0, 0.5]) @ ROTATION_3D.T
 MOMENT_TOL = 1e-10
+
+
+def _with_boundary(cloud, tensor, boundary, **options) -> Assembly:
+    """mfdm's rows with the boundary points of ``boundary`` (their data terms in boundary_rhs)."""
+    return mfdm.SCHEME.assemble(
+        anisph.Geometry(cloud, 2.0),
+        anisph.TensorField.coerce(tensor),
+        mfdm.SCHEME.options(options),
+        boundary=boundary,
+    )
 
 
 def _cloud(shape: tuple[int, ...], amplitude: float) -> anisph.ParticleCloud:
@@ -409,10 +421,11 @@ def test_bad_options_are_refused(options, error, match):
 
 def test_module_refuses_wrong_argument_types():
     geometry = anisph.Geometry(_cloud((9, 9), 0.0), 2.0)
+    scheme, options = mfdm.SCHEME, mfdm.MfdmOptions()
     with pytest.raises(TypeError, match="geometry"):
-        mfdm.assemble(_cloud((9, 9), 0.0), anisph.TensorField.constant(TENSOR_N))
+        scheme.assemble(_cloud((9, 9), 0.0), anisph.TensorField.constant(TENSOR_N), options)
     with pytest.raises(TypeError, match="mobility"):
-        mfdm.assemble(geometry, TENSOR_N)
+        scheme.assemble(geometry, TENSOR_N, options)
 
 
 def _oblique_flow_data(points):
@@ -505,30 +518,27 @@ def test_rows_with_boundary_data_are_exact_for_quadratics(amplitude, sides):
     if neumann is not None:
         values = -np.einsum("na,ab,nb->n", cloud.normals, tensor, grad(x))
     boundary = _box_boundary(cloud, dirichlet=p, neumann=neumann, values=values)
-    info: dict = {}
-    L = assemble("mfdm", cloud, tensor, eta=2.0, info=info, boundary=boundary)
-    report = info["mfdm"]
+    built = _with_boundary(cloud, tensor, boundary)
+    L, report = built.matrix, built.diagnostics["mfdm"]
     assert report["fallback"] == []
     assert report["boundary_point_rows"] > 0
     assert (report["flux_rows"] > 0) == (sides == "mixed")
     rows, _, s = _offdiagonal(L)
     assert (s > 0).all() and (L.diagonal()[cloud.interior] < 0).all()
-    got = (L @ p(x) + info["boundary_rhs"])[cloud.interior]
+    got = (L @ p(x) + built.boundary_rhs)[cloud.interior]
     np.testing.assert_allclose(got, np.trace(tensor @ q), rtol=0, atol=1e-8 * np.abs(q).max())
 
 
 def test_default_radii_start_at_the_lattice_stencil_width():
     cloud = _cloud((41, 41), 0.0)
     tensor = _rotated(40.0, 1e-3)
-    info: dict = {}
-    assemble("mfdm", cloud, tensor, eta=2.0, info=info, boundary=_box_boundary(cloud, _zero))
-    report = info["mfdm"]
+    report = _with_boundary(cloud, tensor, _box_boundary(cloud, _zero)).diagnostics["mfdm"]
     width = 61**0.5  # Selling: (1, 1), (5, 4), (6, 5)
     assert report["width"] == pytest.approx(width)
     assert min(report["radius_counts"]) == pytest.approx(width, rel=1e-5)
-    assert report["radii"][-1] <= mfdm.default_max_radius(tensor)[0] + 1e-9
-    assert mfdm.default_max_radius(tensor)[0] == pytest.approx(mfdm.WIDTH_FACTOR * width)
-    assert mfdm.default_max_radius(TENSOR_N)[0] == mfdm.DEFAULT_MAX_RADIUS
+    assert report["radii"][-1] <= positive.default_max_radius(tensor)[0] + 1e-9
+    assert positive.default_max_radius(tensor)[0] == pytest.approx(reduction.WIDTH_FACTOR * width)
+    assert positive.default_max_radius(TENSOR_N)[0] == positive.DEFAULT_MAX_RADIUS
 
 
 def _bounded(case, n, amplitude):
@@ -648,34 +658,30 @@ def test_mixed_boundary_conditions_are_exact_for_linear_pressure():
 def test_boundary_arguments_are_checked():
     cloud = _cloud((9, 9), 0.0)
     boundary = _box_boundary(cloud, _zero)
-    with pytest.raises(ValueError, match="boundary_rhs"):
+    with pytest.raises(ValueError, match="no option 'boundary'"):
         assemble("mfdm", cloud, TENSOR_N, eta=2.0, boundary=boundary)
     with pytest.raises(TypeError, match="BoxBoundary"):
-        assemble("mfdm", cloud, TENSOR_N, eta=2.0, info={}, boundary="box")
+        _with_boundary(cloud, TENSOR_N, "box")
     with pytest.raises(TypeError, match="metric"):
         assemble("mfdm", cloud, TENSOR_N, eta=2.0, metric=1)
     flat = positive.BoxBoundary(np.zeros(3), np.ones(3), np.zeros((1, 3)), np.array([1]))
     with pytest.raises(ValueError, match="3D"):
-        assemble("mfdm", cloud, TENSOR_N, eta=2.0, info={}, boundary=flat)
+        _with_boundary(cloud, TENSOR_N, flat)
 
 
 def test_simplex_and_highs_reach_the_same_optimum():
     cloud = _cloud((13, 13), 0.3)
     tensor = _rotated(40.0, 1e-3)
     boundary = _box_boundary(cloud, _zero)
-    info_s: dict = {}
-    info_h: dict = {}
-    fast = assemble("mfdm", cloud, tensor, eta=2.0, info=info_s, boundary=boundary)
-    exact = assemble(
-        "mfdm", cloud, tensor, eta=2.0, info=info_h, boundary=boundary, backend="highs"
-    )
+    built_s = _with_boundary(cloud, tensor, boundary)
+    built_h = _with_boundary(cloud, tensor, boundary, backend="highs")
+    fast, exact = built_s.matrix, built_h.matrix
+    info_s, info_h = built_s.diagnostics, built_h.diagnostics
     assert info_s["mfdm"]["backend"] == ("simplex" if compiled.enabled() else "highs")
     assert info_h["mfdm"]["backend"] == "highs"
     assert info_s["mfdm"]["fallback"] == info_h["mfdm"]["fallback"] == []
     # Ties aside (lattice-like LPs), the optimal cost is the same; the solutions solve alike.
-    np.testing.assert_allclose(
-        info_s["boundary_rhs"].sum(), info_h["boundary_rhs"].sum(), rtol=1e-6
-    )
+    np.testing.assert_allclose(built_s.boundary_rhs.sum(), built_h.boundary_rhs.sum(), rtol=1e-6)
     np.testing.assert_allclose(
         _objective(cloud, fast)[cloud.interior].sum(),
         _objective(cloud, exact)[cloud.interior].sum(),

@@ -16,6 +16,8 @@ from anisph.operators.positive import (
     selling,
     stencil_width,
 )
+from anisph.operators.positive.backends import _HighsSolver
+from anisph.operators.positive.moments import _monomials
 
 
 def test_radii_grow_geometrically_to_the_cap():
@@ -121,11 +123,11 @@ def test_simplex_matches_highs_on_stencil_lps():
     offs = np.concatenate(([0], np.cumsum(np.diff(pairs.indptr)[inner])))
     e = np.concatenate([pairs.x[pairs.indptr[i] : pairs.indptr[i + 1]] for i in inner])
     e = e / cloud.spacing
-    mon = positive._monomials(e, index)
+    mon = _monomials(e, index)
     cost = np.linalg.norm(e, axis=1) ** 3
     status, x = simplex.solve_batch(mon, offs, cost, np.tile(rhs, (len(inner), 1)))
     assert (status != simplex.FAILED).all()
-    exact = positive._HighsSolver(len(index))
+    exact = _HighsSolver(len(index))
     solved = infeasible = 0
     for k in range(len(inner)):
         a, b = offs[k], offs[k + 1]

@@ -38,8 +38,12 @@ import anisph
 from anisph.core.kernels import CubicSpline
 from anisph.core.sph import Geometry
 from anisph.core.tensors import TensorField
-from anisph.operators import SCHEMES, assemble, scheme_module
+from anisph.operators import SCHEMES, assemble, get_scheme
 from anisph.operators.full_moment import moment_coefficients
+
+SPECIFIED = "sph"
+"""The schemes as theory §5 specifies them: the corrected SPH gradient in the correction terms
+(exact for linear p with eta down to 1.3 and in 1D, where the quadratic fit lacks neighbours)."""
 
 # ---- scheme variants and what METHOD says about them ---------------------------------------------
 
@@ -118,13 +122,6 @@ def tolerance(variant: str) -> float:
 
 @pytest.fixture(params=list(VARIANTS))
 def variant(request) -> str:
-    name = VARIANTS[request.param][0]
-    try:
-        scheme_module(name)
-    except ModuleNotFoundError as exc:
-        if not str(exc.name).startswith("anisph.operators."):
-            raise
-        pytest.skip(f"scheme {name!r} is registered but its module is not built yet")
     return request.param
 
 
@@ -163,7 +160,7 @@ def geometry(dim: int, kind: str, eta: float) -> Geometry:
         cloud = anisph.smooth_map(cloud, 0.06)
     elif kind == "jitter":
         cloud = anisph.jitter(cloud, 0.1, seed=3)
-    return Geometry(cloud, eta)
+    return Geometry(cloud, eta, gradient=SPECIFIED)
 
 
 @cache
@@ -298,13 +295,14 @@ def test_unknown_scheme_lists_the_known_ones():
     for name in SCHEMES:
         assert name in str(err.value)
     with pytest.raises(ValueError, match="known schemes"):
-        scheme_module(3)
+        get_scheme(3)
 
 
 def test_public_entry_point():
     assert anisph.SCHEMES == SCHEMES
     cloud = anisph.lattice((9, 9))
     a = anisph.assemble("lukyanov-vuik", cloud, [[1.5, 0.5], [0.5, 1.5]], eta=1.3)
+    # One default gradient for the entry point, the Geometry and anisph.solve.
     b = assemble(
         "lukyanov-vuik", Geometry(cloud, 1.3), TensorField.constant([[1.5, 0.5], [0.5, 1.5]])
     )
@@ -317,7 +315,7 @@ def test_bad_options_are_refused():
         assemble("brookshaw", geo, 1.0, mean="geometric")
     with pytest.raises(ValueError, match="mean"):
         assemble("lukyanov-vuik", geo, 1.0, mean="geometric")
-    with pytest.raises(TypeError):
+    with pytest.raises(ValueError, match="'full-moment' has no option 'mean'"):
         assemble("full-moment", geo, 1.0, mean="harmonic")
 
 
@@ -456,14 +454,14 @@ def test_full_moment_reports_singular_moment_systems():
     with pytest.raises(ValueError, match=r"fourth-moment.*particle 36.*\[36, 37, 38\]"):
         assemble("full-moment", cloud, 1.0, eta=1.3)
     with pytest.raises(ValueError, match="tensors must have shape"):
-        moment_coefficients(Geometry(anisph.lattice((5, 5)), 1.3), np.eye(3))
+        moment_coefficients(Geometry(anisph.lattice((5, 5)), 1.3, gradient=SPECIFIED), np.eye(3))
 
 
 def test_full_moment_is_consistent_on_smooth_map():
     tensor = full_tensor(2)
     errors, steps = [], []
     for n in (21, 41, 81):
-        geo = Geometry(anisph.smooth_map(anisph.lattice((n, n)), 0.06), 1.3)
+        geo = Geometry(anisph.smooth_map(anisph.lattice((n, n)), 0.06), 1.3, gradient=SPECIFIED)
         pts = geo.cloud.points
         p, a = quadratic(2, pts)
         target = 2.0 * np.trace(tensor @ a)
@@ -507,7 +505,7 @@ def manufactured(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def truncation_order(name: str, sizes: tuple[int, ...], band) -> tuple[float, list[float]]:
     errors, steps = [], []
     for n in sizes:
-        geo = Geometry(anisph.lattice((n, n)), 1.3)
+        geo = Geometry(anisph.lattice((n, n)), 1.3, gradient=SPECIFIED)
         pts = geo.cloud.points
         p, exact = manufactured(pts)
         rows = geo.cloud.interior & (np.minimum(pts, 1.0 - pts).min(axis=1) >= band(geo) - 1e-12)
@@ -535,7 +533,7 @@ def test_truncation_error_full_moment_up_to_2h_from_the_boundary():
 
 
 def test_full_moment_needs_the_divergence_term():
-    geo = Geometry(anisph.lattice((49, 49)), 1.3)
+    geo = Geometry(anisph.lattice((49, 49)), 1.3, gradient=SPECIFIED)
     info: dict = {}
     matrix = assemble("full-moment", geo, smooth_tensor, info=info)
     assert info["divergence_term"] is True

@@ -18,7 +18,6 @@ from anisph.core.sph import Geometry
 from anisph.core.tensors import TensorField
 from anisph.operators import assemble, voronoi
 from anisph.operators.auto import choose
-from anisph.system.box import box_boundary
 
 K = np.array([[1.5, 0.5], [0.5, 1.5]])
 
@@ -41,9 +40,8 @@ def test_rows_are_exact_for_linear_pressure_with_a_constant_anisotropic_tensor(a
 def test_the_operator_is_conservative_and_monotone(amplitude):
     cloud = _cloud(15, amplitude)
     m = 1.0 + 1e4 * (cloud.points[:, 0] > 0.5)
-    info: dict = {}
-    L = assemble("voronoi", cloud, m, info=info).toarray()
-    vol = info["volumes"]
+    built = voronoi.SCHEME.assemble(Geometry(cloud), TensorField(m), voronoi.VoronoiOptions())
+    L, vol = built.matrix.toarray(), built.volumes
     VL = vol[:, None] * L
     np.testing.assert_allclose(VL, VL.T, atol=1e-12 * np.abs(VL).max())
     off = L - np.diag(np.diag(L))
@@ -67,8 +65,8 @@ def test_on_a_grid_lattice_the_cell_transmissibilities_are_tpfa(shape):
     grid = _grid(shape)
     cloud = grid.cloud(faces="all")
     field = anisph.TensorField.per_particle(cloud.fields["permeability"])
-    info: dict = {}
-    L = assemble("voronoi", cloud, field, info=info)
+    built = voronoi.SCHEME.assemble(Geometry(cloud), field, voronoi.VoronoiOptions())
+    L = built.matrix
     cells = np.flatnonzero(cloud.fields["face"] == -1)
     index = grid.cell_indices()[cloud.fields["cell"][cells]]
     k = cloud.fields["permeability"][cells]
@@ -89,7 +87,7 @@ def test_on_a_grid_lattice_the_cell_transmissibilities_are_tpfa(shape):
             area = np.prod(np.delete(size, axis))
             ki, kj = k_of[i][axis, axis], k_of[j][axis, axis]
             expected = area / (0.5 * size[axis] / ki + 0.5 * size[axis] / kj)
-            assert info["volumes"][i] * L[i, j] == pytest.approx(expected, rel=1e-5)
+            assert built.volumes[i] * L[i, j] == pytest.approx(expected, rel=1e-5)
             checked += 1
     assert checked > 0
 
@@ -302,12 +300,13 @@ def test_nonzero_neumann_data_without_an_area_field(amplitude):
     assert "area" not in cloud.fields
     bound = 1e-9 if amplitude == 0 else 1e-2
     assert anisph.errors(solution)["e_p"] <= bound
-    info: dict = {}
-    assemble("voronoi", cloud, case.mobility, info=info)
+    area = voronoi.SCHEME.assemble(
+        Geometry(cloud), TensorField.coerce(case.mobility), voronoi.VoronoiOptions()
+    ).boundary_area
     on_side = np.flatnonzero(sides)
-    np.testing.assert_allclose(info["boundary_area"][on_side], 1.0 / 40, rtol=0.35)
+    np.testing.assert_allclose(area[on_side], 1.0 / 40, rtol=0.35)
     if amplitude == 0:
-        np.testing.assert_allclose(info["boundary_area"][on_side], 1.0 / 40, rtol=1e-12)
+        np.testing.assert_allclose(area[on_side], 1.0 / 40, rtol=1e-12)
 
 
 # Box patches with boundary points (theory §12): at diag(1, 100) the jittered cloud is stretched
@@ -432,10 +431,12 @@ def test_boundary_fluxes_balance_with_patches_on_both_kinds_of_face():
 def test_without_a_boundary_the_patches_couple_to_the_nearest_boundary_particle():
     # assemble() alone (no boundary): symmetric V L, zero row sums (today's patches).
     cloud = jitter(lattice((17, 17)), 0.3, seed=1)
-    info: dict = {}
-    L = assemble("voronoi", cloud, STRETCHED, info=info).toarray()
-    assert info["voronoi"]["patches"] > 0 and info["voronoi"]["boundary_points"] == 0
-    VL = info["volumes"][:, None] * L
+    built = voronoi.SCHEME.assemble(
+        Geometry(cloud), TensorField(STRETCHED), voronoi.VoronoiOptions()
+    )
+    L, report = built.matrix.toarray(), built.diagnostics["voronoi"]
+    assert report["patches"] > 0 and report["boundary_points"] == 0
+    VL = built.volumes[:, None] * L
     np.testing.assert_allclose(VL, VL.T, atol=1e-12 * np.abs(VL).max())
     np.testing.assert_allclose(L.sum(axis=1), 0.0, atol=1e-12 * np.abs(L).max())
 
@@ -444,7 +445,4 @@ def test_a_bad_boundary_is_refused():
     cloud = jitter(lattice((9, 9)), 0.3, seed=1)
     geometry, mobility = Geometry(cloud), TensorField(STRETCHED)
     with pytest.raises(TypeError, match="BoxBoundary"):
-        voronoi.assemble(geometry, mobility, info={}, boundary="faces")
-    boundary = box_boundary(Problem(cloud, STRETCHED, 0.0, _test2_pressure))
-    with pytest.raises(ValueError, match="info="):
-        voronoi.assemble(geometry, mobility, boundary=boundary)
+        voronoi.SCHEME.assemble(geometry, mobility, voronoi.VoronoiOptions(), boundary="faces")

@@ -113,6 +113,55 @@ def test_files_are_read_by_row_ranges(suffix, size, tmp_path):
     comm.Free()
 
 
+NPZ_ARCHIVES = {
+    "aliases": {
+        "points": np.eye(3),
+        "boundary": np.array([True, False, False]),
+        "normals": np.eye(3) * [1.0, 0.0, 0.0],
+        "volumes": np.full(3, 0.5),
+    },
+    "both": {"points": np.eye(3), "volume": np.ones(3), "volumes": np.ones(3)},
+    "nopoints": {"coords": np.zeros((3, 2))},
+    "flags": {"points": np.eye(3, dtype=bool)},
+    "wide": {"points": np.zeros((3, 4))},
+    "spacing": {"points": np.eye(3), "spacing": np.ones(2)},
+    "text": {"points": np.eye(3), "tag": np.array(["a", "b", "c"])},
+}
+
+
+def _outcome(read, *args):
+    """What reading gives: the cloud's arrays, or the error's type and message."""
+    try:
+        return read(*args)
+    except ValueError as exc:
+        return type(exc), str(exc)
+
+
+@pytest.mark.parametrize("size", SIZES)
+@pytest.mark.parametrize("name", NPZ_ARCHIVES)
+def test_npz_names_and_errors_are_those_of_read_cloud(name, size, tmp_path):
+    comm = split(size)
+    if comm is None:
+        return
+    folder = comm.bcast(str(tmp_path) if comm.Get_rank() == 0 else None, root=0)
+    path = f"{folder}/{name}.npz"
+    if comm.Get_rank() == 0:
+        np.savez(path, **NPZ_ARCHIVES[name])
+    comm.Barrier()
+    serial = _outcome(anisph.read_cloud, path)
+    part = _outcome(read_part, path, comm)
+    if name == "aliases":
+        # volumes and normals are read as the cloud's volume and normal.
+        assert np.array_equal(serial.volumes, np.full(3, 0.5)) and serial.volume_method == "given"
+        assert np.array_equal(serial.normals[0], [1.0, 0.0, 0.0])
+        arrays = whole(comm, part)
+        if comm.Get_rank() == 0:
+            same_cloud(arrays, serial)
+    else:
+        assert isinstance(serial, tuple) and part == serial, (serial, part)
+    comm.Free()
+
+
 @pytest.mark.parametrize("size", SIZES)
 def test_bisection_balances_counts_and_cuts_between_lattice_rows(size):
     comm = split(size)

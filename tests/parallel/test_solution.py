@@ -50,6 +50,12 @@ def test_gathered_solution_errors_and_fluxes_are_the_serial_ones(size):
     for key, value in reference.items():
         assert errors[key] == pytest.approx(value, rel=1e-8)
     assert inflow == pytest.approx(serial.boundary_flux("dirichlet"), rel=1e-8, abs=1e-12)
+    # Indices are rows of the input (the same selection on every rank), as in serial.
+    left = np.flatnonzero(problem.cloud.boundary & (problem.cloud.points[:, 0] < 1e-9))
+    assert solution.boundary_flux(left) == pytest.approx(
+        serial.boundary_flux(left), rel=1e-8, abs=1e-12
+    )
+    assert abs(serial.boundary_flux(left)) > 1e-3 * abs(inflow)
     if comm.Get_rank() == 0:
         assert np.allclose(gathered.pressure, serial.pressure, rtol=0, atol=1e-10)
         assert np.allclose(gathered.flux, serial.flux, rtol=0, atol=1e-9)

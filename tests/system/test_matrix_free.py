@@ -11,6 +11,7 @@ import anisph
 from anisph.cases import get_case
 from anisph.core import compiled
 from anisph.core.cloud import jitter, lattice
+from anisph.core.compiled.pairs import bandwidth
 from anisph.core.sph import Geometry
 from anisph.operators import lukyanov_vuik
 from anisph.operators.two_step import TwoStepOperator
@@ -52,7 +53,7 @@ def operator_of(cloud, variable: bool, gradient: str = "quadratic") -> TwoStepOp
     if cloud.dim == 1:
         # 1D tensors are scalars: no deviatoric part; use the two-step form with the tensor itself.
         return TwoStepOperator(geo, field.evaluate(cloud.points))
-    L = lukyanov_vuik.operator(geo, field)
+    L = lukyanov_vuik.SCHEME.operator(geo, field, lukyanov_vuik.SCHEME.options()).operator
     assert isinstance(L, TwoStepOperator)
     return L
 
@@ -85,9 +86,9 @@ def test_product_in_both_sweeps(order: str, compiled_path) -> None:
         )
     L = operator_of(cloud, variable=True)
     pairs = L.geometry.pairs
-    reach = compiled.bandwidth(pairs.indptr, pairs.j)
+    reach = bandwidth(pairs.indptr, pairs.j)
     assert reach == int(np.abs(pairs.j.astype(np.int64) - pairs.i).max())
-    lagged = cloud.n >= 4 * compiled.numba.get_num_threads() * reach
+    lagged = cloud.n >= 4 * compiled.threads() * reach
     assert lagged == (order == "lattice")
     p = np.random.default_rng(2).standard_normal(cloud.n)
     ref = L.tocsr() @ p
@@ -166,8 +167,10 @@ def test_system_operator_equals_system_matrix(path: str) -> None:
     cloud = jitter(lattice((17, 16)), amplitude=0.2, seed=3)
     problem = mixed_problem(cloud)
     geo = Geometry(cloud, 2.0, "cubic", "quadratic")
-    L = lukyanov_vuik.operator(geo, problem.mobility)
-    R, _ = neumann_rows(problem, geo, "quadratic")
+    L = lukyanov_vuik.SCHEME.operator(
+        geo, problem.mobility, lukyanov_vuik.SCHEME.options()
+    ).operator
+    R = neumann_rows(problem, geo, "quadratic").matrix
     A, _ = system(problem, L.tocsr(), R)
     op = SystemOperator(problem, L, R)
     p = np.random.default_rng(1).standard_normal(cloud.n)
@@ -272,7 +275,9 @@ def test_errors() -> None:
         TwoStepOperator(geo, np.eye(3))
     with pytest.raises(ValueError, match="plus must have shape"):
         TwoStepOperator(geo, np.eye(2), plus=np.ones(3))
-    L = lukyanov_vuik.operator(geo, problem.mobility)
+    L = lukyanov_vuik.SCHEME.operator(
+        geo, problem.mobility, lukyanov_vuik.SCHEME.options()
+    ).operator
     A = SystemOperator(problem, L)
     b = np.ones(problem.cloud.n)
     with pytest.raises(ValueError, match="needs an assembled matrix"):

@@ -62,7 +62,8 @@ def test_positive_rows_are_positive_and_consistent(jitter, tensor):
     right = cloud.boundary & ((x[:, 0] == 1.0) | (x[:, 1] == 1.0))
     for degree in (1, 2):
         problem, p = _exact_problem(cloud, m, right, degree)
-        R, info = positive_rows(problem, anisph.Geometry(cloud))
+        rows = positive_rows(problem, anisph.Geometry(cloud))
+        R, info = rows.matrix, rows.diagnostics
         assert info["neumann_fallback"] == []
         balance = info["neumann_balance_rows"]
         assert balance >= right.sum() - 4, "all but a few corner rows are balance rows"
@@ -71,7 +72,7 @@ def test_positive_rows_are_positive_and_consistent(jitter, tensor):
             assert (np.delete(dense[k], I) >= 0).all() and dense[k, I] < 0
             # Zero row sum, less the weights of boundary points (Dirichlet data): dominant.
             assert dense[k].sum() < 1e-12 * np.abs(dense[k]).max()
-        residual = np.abs(R @ p(x) - info["neumann_rhs"])
+        residual = np.abs(R @ p(x) - rows.rhs)
         scale = np.abs(R).max(axis=1).toarray().ravel()
         if degree == 1 or balance == right.sum():
             assert (residual <= 1e-9 * scale).all()
@@ -119,7 +120,8 @@ def test_pure_neumann_rows_have_no_fallback_at_corners():
     problem = anisph.Problem(cloud, mobility, 0.0, neumann=0.0)
     with warnings.catch_warnings():
         warnings.simplefilter("error", anisph.AnisphWarning)
-        R, info = positive_rows(problem, anisph.Geometry(cloud))
+        rows = positive_rows(problem, anisph.Geometry(cloud))
+        R, info = rows.matrix, rows.diagnostics
     assert info["neumann_fallback"] == []
     dense = R.toarray()
     for k, I in enumerate(np.flatnonzero(cloud.boundary)):
@@ -127,7 +129,7 @@ def test_pure_neumann_rows_have_no_fallback_at_corners():
         assert (np.delete(dense[k], I) >= 0).all()
     # Consistent: constants and, with zero data, nothing else is forced.
     np.testing.assert_allclose(R @ np.ones(cloud.n), 0.0, atol=1e-9 * np.abs(dense).max())
-    np.testing.assert_allclose(info["neumann_rhs"], 0.0)
+    np.testing.assert_allclose(rows.rhs, 0.0)
 
 
 def test_positive_rows_converge_first_order():

@@ -27,10 +27,17 @@ def test_defaults_are_those_of_solve():
         None,
     )
     assert dict(disc.options) == {}
-    assert Discretisation(scheme="lukyanov-vuik").flux == "quadratic"
+    assert Discretisation(scheme="lukyanov-vuik").flux_method == "quadratic"
     assert Discretisation(scheme="lukyanov-vuik").rows == "quadratic"
-    assert Discretisation(scheme="voronoi").flux == "pairs"
+    assert Discretisation(scheme="voronoi").flux_method == "pairs"
     assert Discretisation(scheme="voronoi").rows == "conservative"
+    # Resolved lazily: a template's scheme changed keeps no flux of the old scheme.
+    template = Discretisation(scheme="lukyanov-vuik")
+    assert template.flux is None and template.neumann_rows is None
+    assert dataclasses.replace(template, scheme="voronoi").flux_method == "pairs"
+    assert dataclasses.replace(template, scheme="mfdm").rows == "positive"
+    assert Discretisation(scheme="voronoi", flux="quadratic").flux_method == "quadratic"
+    assert Discretisation().flux_method is None and Discretisation().rows is None
     solving = SolverOptions()
     assert (solving.solver, solving.tol, solving.maxiter, solving.krylov) == (
         "auto",

@@ -61,6 +61,19 @@ def test_missed_tolerance_raises_with_history():
     assert err.value.residuals, "the residual history is attached"
     assert err.value.residual > 1e-12
     assert "did not reach" in str(err.value)
+    assert str(err.value).endswith(solvers.failure_advice(err.value.residual, direct=False))
+
+
+def test_the_advice_follows_the_solver_and_the_residual():
+    iterative = solvers.failure_advice(1e-6, direct=False)
+    assert iterative == f"Try {solvers.ITERATIVE_ADVICE}" and "maxiter" in iterative
+    direct = solvers.failure_advice(1e-6, direct=True)
+    assert "maxiter" not in direct and "determines p" in direct
+    assert "-ksp_max_it" in solvers.failure_advice(1e-6, direct=False, iterative="-ksp_max_it")
+    # A residual that stays near 1 points at the operator, not at the solver.
+    for direct in (False, True):
+        assert "stalls near 1" in solvers.failure_advice(0.5, direct=direct)
+        assert "stalls" not in solvers.failure_advice(0.05, direct=direct)
 
 
 def test_singular_direct_raises():

@@ -37,7 +37,7 @@ from ..cases import Case, get_case
 from ..core.cloud import DEFAULT_ETA, ParticleCloud, jitter, lattice, smooth_map
 from ..core.kernels import Kernel, get_kernel
 from ..core.progress import Reporter, reporter
-from ..operators import scheme_module
+from ..operators import check_name
 from ..system.driver import solve
 from ..system.options import Discretisation, SolverOptions, merged
 from .errors import errors as solution_errors
@@ -285,7 +285,7 @@ def convergence_studies(
     if isinstance(schemes, str) or not schemes:
         raise TypeError("schemes must be a non-empty sequence of scheme names")
     for s in schemes:
-        scheme_module(s)
+        check_name(s)
     per_scheme = [dataclasses.replace(template, scheme=s) for s in schemes]
     check_distribution(distribution)
     check_volumes(volumes)
@@ -375,7 +375,7 @@ def _summarise(
         eta=disc.eta,
         kernel=disc.kernel_name,
         seed=int(seed),
-        flux=disc.flux,
+        flux=disc.flux_method,
         gradient=disc.gradient,
         levels=levels,
         errors=rows,
@@ -558,7 +558,7 @@ def talk_table(
         "seed": int(seed),
         "solver": solving.solver,
         "gradient": disc.gradient,
-        "flux": disc.flux,
+        "flux": disc.flux_method,
         "tol": solving.tol,
         "distributions": {d: DISTRIBUTIONS[d] for d in TABLE_DISTRIBUTIONS},
         "volumes": volumes,

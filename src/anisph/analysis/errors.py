@@ -7,29 +7,17 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..system.fields import field_values
+from ..system.problem import Problem
 from ..system.solution import Solution
 
-
-def field_values(
-    spec: ArrayLike | Callable[..., ArrayLike],
-    points: NDArray[np.float64],
-    shape: tuple[int, ...],
-    name: str,
-) -> NDArray[np.float64]:
-    """``spec`` (an array, or a callable of the points) as a finite array of ``shape``;
-    ValueError naming ``name`` otherwise."""
-    v = np.asarray(spec(points) if callable(spec) else spec, dtype=np.float64)
-    if v.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}, got {v.shape}")
-    if not np.isfinite(v).all():
-        raise ValueError(f"{name} must be finite")
-    return v
+Exact = ArrayLike | Callable[..., ArrayLike]
 
 
 def errors(
     solution: Solution,
-    pressure: ArrayLike | Callable[..., ArrayLike] | None = None,
-    flux: ArrayLike | Callable[..., ArrayLike] | None = None,
+    pressure: Exact | None = None,
+    flux: Exact | None = None,
 ) -> dict[str, float]:
     """Relative errors over interior particles: e_p = sqrt( sum V (p_h - p)^2 / sum V p^2 ), e_u
     likewise with |u_h - u|.
@@ -38,7 +26,33 @@ def errors(
     ``flux`` are arrays or callables of the points; by default the problem's exact solution. For
     a pure Neumann problem both pressures are compared after removing their volume-weighted means.
     """
-    problem = solution.problem
+    return relative_errors(solution.problem, solution.pressure, solution.flux, pressure, flux)
+
+
+def _local(value: float) -> float:
+    return float(value)
+
+
+def relative_errors(
+    problem: Problem,
+    pressure_h: NDArray[np.float64],
+    flux_h: NDArray[np.float64],
+    pressure: Exact | None = None,
+    flux: Exact | None = None,
+    *,
+    total: Callable[[float], float] = _local,
+    top: Callable[[float], float] = _local,
+    anywhere: Callable[[bool], bool] = bool,
+) -> dict[str, float]:
+    """:func:`errors` of p_h ``pressure_h`` (N,) and u_h ``flux_h`` (N, d) on ``problem``'s
+    particles, from sums and maxima over them that ``total``, ``top`` and ``anywhere`` complete.
+
+    Serially those are the identity; a rank of a distributed solution passes the reductions over
+    the ranks (sum, max, logical or), so that the norms are those of the whole problem:
+    e_p = sqrt( total(sum V (p_h - p)^2) / total(sum V p^2) ), e_p_max = top(max |p_h - p|) /
+    top(max |p|), and likewise e_u, e_u_max with |u_h - u| and |u|; for a pure Neumann problem the
+    means are total(sum V p) / total(sum V).
+    """
     cloud = problem.cloud
     pts = cloud.points
     pressure = problem.exact_pressure if pressure is None else pressure
@@ -46,24 +60,25 @@ def errors(
     if pressure is None and flux is None:
         raise ValueError("errors needs pressure= or flux= (the problem has no exact solution)")
     mask = problem.unknown_mask & cloud.interior
-    if not mask.any():
+    if not anywhere(bool(mask.any())):
         raise ValueError("errors: the problem has no interior unknown particle")
     v = cloud.volumes[mask]
     out: dict[str, float] = {}
     if pressure is not None:
         p = field_values(pressure, pts, (cloud.n,), "pressure")
-        ph = solution.pressure
+        ph = pressure_h
         if problem.pure_neumann:
             vol = cloud.volumes
-            p = p - np.dot(vol, p) / vol.sum()
-            ph = ph - np.dot(vol, ph) / vol.sum()
+            weight = total(vol.sum())
+            p = p - total(np.dot(vol, p)) / weight
+            ph = ph - total(np.dot(vol, ph)) / weight
         diff = (ph - p)[mask]
-        out["e_p"] = float(np.sqrt(np.sum(v * diff**2) / np.sum(v * p[mask] ** 2)))
-        out["e_p_max"] = float(np.abs(diff).max() / np.abs(p[mask]).max())
+        out["e_p"] = float(np.sqrt(total(np.sum(v * diff**2)) / total(np.sum(v * p[mask] ** 2))))
+        out["e_p_max"] = top(np.abs(diff).max(initial=0.0)) / top(np.abs(p[mask]).max(initial=0.0))
     if flux is not None:
         u = field_values(flux, pts, (cloud.n, cloud.dim), "flux")
-        diff = np.linalg.norm(solution.flux - u, axis=1)[mask]
+        diff = np.linalg.norm(flux_h - u, axis=1)[mask]
         mag = np.linalg.norm(u, axis=1)[mask]
-        out["e_u"] = float(np.sqrt(np.sum(v * diff**2) / np.sum(v * mag**2)))
-        out["e_u_max"] = float(diff.max() / mag.max())
+        out["e_u"] = float(np.sqrt(total(np.sum(v * diff**2)) / total(np.sum(v * mag**2))))
+        out["e_u_max"] = top(diff.max(initial=0.0)) / top(mag.max(initial=0.0))
     return out

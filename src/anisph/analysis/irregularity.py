@@ -52,7 +52,7 @@ from ..core.cloud import DEFAULT_ETA, ParticleCloud, jitter, lattice
 from ..core.exceptions import AnisphWarning, SolverError
 from ..core.kernels import Kernel, get_kernel
 from ..core.progress import Reporter, reporter
-from ..operators import SCHEMES, scheme_module
+from ..operators import SCHEMES, check_name
 from ..system.driver import solve
 from ..system.options import Discretisation, SolverOptions, merged
 from .convergence import DEFAULT_VOLUMES, check_levels, check_volumes, fit_rate
@@ -173,6 +173,11 @@ class IrregularityResult:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (strict: missing values are None): the settings, ``runs`` and ``summary``."""
         return asdict(self)
+
+
+SOLVER_OPTIONS = SolverOptions(solver="direct")
+"""The solves of a study unless others are given: direct, so that the errors are the
+discretisation's."""
 
 
 def check_amplitudes(amplitudes: Sequence[float]) -> list[float]:
@@ -371,7 +376,7 @@ def irregularity_study(
         raise TypeError("schemes must be a non-empty sequence of scheme names")
     names = list(schemes)
     for name in names:
-        scheme_module(name)
+        check_name(name)
     if len(set(names)) != len(names):
         raise ValueError(f"schemes has repeated names: {names}")
     amps = check_amplitudes(amplitudes)
@@ -387,7 +392,7 @@ def irregularity_study(
     template = merged(Discretisation, discretisation, "discretisation", eta=eta, kernel=kernel)
     solving = merged(
         SolverOptions,
-        solver_options or SolverOptions(solver="direct"),
+        solver_options or SOLVER_OPTIONS,
         "solver_options",
         solver=solver,
         tol=tol,

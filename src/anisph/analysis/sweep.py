@@ -27,7 +27,7 @@ from ..core.exceptions import AnisphWarning
 from ..core.kernels import Kernel
 from ..core.progress import Reporter, reporter
 from ..core.tensors import TensorField
-from ..operators import scheme_module
+from ..operators import check_name
 from ..system.driver import solve
 from ..system.options import Discretisation, SolverOptions, merged
 from .monotonicity import DMP_TOL, certificate, dmp
@@ -51,7 +51,7 @@ SWEEP_CASES: tuple[str, ...] = ("fvca5-3", "wells")
 SWEEP_SCHEME_OPTIONS: dict[str, dict[str, Any]] = {"mfdm": {"max_radius": 8.0}}
 """Default scheme options of :func:`sweep`. MFDM: candidate radius capped at 8 dx (the width of
 FVCA5 test 3's lattice stencil is 7.8 dx), so that the sweep stays cheap up to anisotropy 1e4,
-where mfdm's own rule (:func:`anisph.operators.mfdm.default_max_radius`, growing like the square
+where mfdm's own rule (:func:`anisph.operators.positive.default_max_radius`, growing like the square
 root of the anisotropy) would search the whole cloud; rows without a positive consistent stencil
 within the cap fall back to NNLS stencils, and the sweep counts them."""
 
@@ -257,7 +257,7 @@ def sweep(
     if not names:
         raise ValueError("schemes must not be empty")
     for name in names:
-        scheme_module(name)
+        check_name(name)
     if len(set(names)) != len(names):
         raise ValueError(f"schemes has repeated names: {list(names)}")
     ratio_axis = _axis(ratios, "ratios")
@@ -278,7 +278,7 @@ def sweep(
                 f"{type(scheme_options).__name__}"
             )
         for key, value in scheme_options.items():
-            scheme_module(key)
+            check_name(key)
             options[key] = dict(value)
     if case not in SWEEP_CASES:
         raise ValueError(f"case {case!r} is unknown; choose one of {', '.join(SWEEP_CASES)}")

@@ -10,7 +10,8 @@ The case reads SPE's ``spe_perm.dat`` (plain or gzipped; a user passes their own
   producer at p = 0 in the cells (nx, ny) (the whole column in 3D: interior Dirichlet particles at
   the cell centres), no flow through every side.
 
-g = 0 and the data lie in [0, 1]: a monotone scheme keeps the pressure there (:attr:`bounds`).
+g = 0 and the data lie in [0, 1]: a monotone scheme keeps the pressure there
+(:attr:`Spe10Case.bounds`).
 :meth:`Spe10Case.reference` solves the same problem with two-point flux finite volumes on the
 cells (:func:`anisph.reference.tpfa`), optionally refined.
 """

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import math
 import sys
@@ -20,11 +21,12 @@ import numpy as np
 
 from ..analysis.convergence import DEFAULT_VOLUMES
 from ..cases import exact_cases
-from ..core.cloud import DEFAULT_ETA
+from ..core.kernels import KERNELS
 from ..core.progress import Reporter, Task
 from ..core.sph import GRADIENTS
 from ..operators import AUTO, SCHEMES
-from ..system.options import DEFAULT_FLUX, DEFAULT_GRADIENT, Discretisation, SolverOptions
+from ..operators.base import FLUXES
+from ..system.options import Discretisation, SolverOptions
 from ..system.solvers import SOLVERS
 
 
@@ -51,49 +53,71 @@ def check_scheme(name: str, option: str = "--scheme") -> str:
     return name
 
 
+def library_default(cls: type, name: str) -> Any:
+    """The default of field ``name`` of the dataclass ``cls`` (:class:`Discretisation`,
+    :class:`SolverOptions`): the one source the commands quote in their help. Their options
+    default to None, so that the library resolves what is not given."""
+    return {f.name: f.default for f in dataclasses.fields(cls)}[name]
+
+
 def add_discretisation_arguments(parser: argparse.ArgumentParser, gradients: bool = True) -> None:
-    """--eta, --kernel and, with ``gradients``, --flux and --gradient: a Discretisation's fields."""
+    """--eta, --kernel and, with ``gradients``, --flux and --gradient: a Discretisation's fields
+    (each None unless given: the library's default applies)."""
     parser.add_argument(
         "--eta",
         type=float,
-        default=DEFAULT_ETA,
-        help=f"h / dx; the support radius is 2h (default {DEFAULT_ETA:g})",
+        default=None,
+        help="h / dx; the support radius is 2h "
+        f"(default {library_default(Discretisation, 'eta'):g})",
     )
     parser.add_argument(
-        "--kernel", default="cubic", help="kernel: cubic or wendland (default cubic)"
+        "--kernel",
+        default=None,
+        choices=tuple(KERNELS),
+        help=f"kernel (default {library_default(Discretisation, 'kernel')})",
     )
     if gradients:
         parser.add_argument(
             "--flux",
-            default=DEFAULT_FLUX,
+            default=None,
+            choices=FLUXES,
             help="flux reconstruction: quadratic or sph (-M <grad p> with that gradient) or pairs "
-            f"(the scheme's pair fluxes) (default {DEFAULT_FLUX})",
+            "(the scheme's pair fluxes) (default: the scheme's own, pairs for voronoi, quadratic "
+            "for the others)",
         )
         parser.add_argument(
             "--gradient",
-            default=DEFAULT_GRADIENT,
+            default=None,
             choices=GRADIENTS,
-            help="<grad p> in the scheme's correction terms: quadratic (least squares, "
-            "default) or sph (the talk's corrected SPH gradient)",
+            help="<grad p> in the scheme's correction terms: quadratic (least squares) or sph "
+            "(the corrected SPH gradient of Lukyanov and Vuik) "
+            f"(default {library_default(Discretisation, 'gradient')})",
         )
 
 
 def add_solver_arguments(
-    parser: argparse.ArgumentParser, solver: str | None = "auto", tol: bool = True
+    parser: argparse.ArgumentParser,
+    solver: bool = True,
+    tol: bool = True,
+    defaults: SolverOptions | None = None,
 ) -> None:
-    """--solver (default ``solver``; None: no such option) and --tol: fields of SolverOptions."""
-    if solver is not None:
+    """--solver (with ``solver``) and --tol: fields of SolverOptions, None unless given; the help
+    quotes ``defaults``, the options the library function of the command uses when none are
+    given (default: SolverOptions())."""
+    defaults = SolverOptions() if defaults is None else defaults
+    if solver:
         parser.add_argument(
             "--solver",
-            default=solver,
-            help=f"linear solver: {', '.join(SOLVERS)} (default {solver})",
+            default=None,
+            choices=SOLVERS,
+            help=f"linear solver (default {defaults.solver})",
         )
     if tol:
         parser.add_argument(
             "--tol",
             type=float,
-            default=1e-10,
-            help="relative residual every solve must reach (default 1e-10)",
+            default=None,
+            help=f"relative residual every solve must reach (default {defaults.tol:g})",
         )
 
 
@@ -143,18 +167,19 @@ def discretisation(args: argparse.Namespace, scheme: str, **changes: Any) -> Dis
     """The Discretisation of the parsed arguments (:func:`add_discretisation_arguments`)."""
     fields = {
         key: getattr(args, key)
-        for key in ("eta", "kernel", "flux", "gradient")
-        if hasattr(args, key)
+        for key in ("eta", "kernel", "flux", "gradient", "neumann_rows")
+        if getattr(args, key, None) is not None
     }
     with arguments():
         return Discretisation(scheme=check_scheme(scheme), **fields, **changes)
 
 
-def solver_options(args: argparse.Namespace) -> SolverOptions:
-    """The SolverOptions of the parsed arguments (those :func:`add_solver_arguments` added)."""
-    fields = {key: getattr(args, key) for key in ("solver", "tol") if hasattr(args, key)}
-    with arguments():
-        return SolverOptions(**fields)
+def solver_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The solver options given on the command line (those :func:`add_solver_arguments` added),
+    as keywords of the library functions: the ones not given are left to them."""
+    return {
+        key: getattr(args, key) for key in ("solver", "tol") if getattr(args, key, None) is not None
+    }
 
 
 def parse_levels(text: str) -> list[int]:

@@ -151,7 +151,6 @@ def run(args: argparse.Namespace) -> int:
     with arguments("--volumes"):
         check_volumes(args.volumes)
     disc = discretisation(args, args.scheme)
-    solving = solver_options(args)
     result = convergence_study(
         case,
         distribution=args.distribution,
@@ -159,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         progress=progress_printer(args.quiet),
         discretisation=disc,
-        solver_options=solving,
+        **solver_options(args),
         volumes=args.volumes,
     )
     if args.json:

@@ -1,5 +1,8 @@
 """``anisph fvca5``: the FVCA5 benchmark report (:func:`anisph.analysis.fvca5.fvca5_report`).
 
+An option left out is left to the library: its default is the one of ``fvca5_report``, of
+:class:`~anisph.system.options.Discretisation` or of :class:`~anisph.system.options.SolverOptions`.
+
 Runs the tests on the cloud families with the schemes and writes OUT/fvca5.json (every row),
 OUT/fvca5.md (a table per test and the summary) and, for the tests with bounds (3, 4, 8, 9), one
 figure OUT/fvca5_<test>_<family>.png per cloud family: u on the finest cloud, a panel per scheme,
@@ -10,6 +13,7 @@ object).
 from __future__ import annotations
 
 import argparse
+import inspect
 import math
 import sys
 import time
@@ -22,9 +26,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from ..analysis import fvca5 as bench
+from ..analysis.monotonicity import DMP_TOL
 from ..io.plotting import save
 from ..operators import AUTO, SCHEMES
-from ..system.options import Discretisation
+from ..system.options import Discretisation, SolverOptions, merged
 from ._common import (
     UsageError,
     add_discretisation_arguments,
@@ -48,7 +53,7 @@ orders, side-flux errors); the others the largest (umin, umax, violations, fluxe
 A scheme whose solve fails gets its error in the tables instead of numbers.
 
 Writes OUT/fvca5.json, OUT/fvca5.md and OUT/fvca5_<test>_<family>.png (tests 3, 4, 8, 9).
-Definitions of every quantity: the docstring of anisph.analysis.fvca5.
+Definitions of every quantity: the docstring of anisph.analysis.fvca5.quantities.
 
 examples:
   anisph fvca5
@@ -93,15 +98,27 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--jitter",
         type=float,
-        default=bench.JITTER,
-        help=f"amplitude of the jitter family in units of dx (default {bench.JITTER:g})",
+        default=None,
+        help="amplitude of the jitter family in units of dx (default "
+        f"{_default('jitter_amplitude'):g})",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the jitter family (default 0)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help=f"seed of the jitter family (default {_default('seed')})",
+    )
     add_discretisation_arguments(p, gradients=False)
     add_solver_arguments(p)
     add_output_arguments(p, DEFAULT_OUT)
     p.set_defaults(handler=run)
     return p
+
+
+def _default(name: str) -> Any:
+    """The default of :func:`~anisph.analysis.fvca5.fvca5_report`'s parameter ``name`` (quoted in
+    the help: the option's own default is None, the library's applies)."""
+    return inspect.signature(bench.fvca5_report).parameters[name].default
 
 
 def _names(text: str | None, option: str, known: tuple[str, ...]) -> list[str] | None:
@@ -150,7 +167,7 @@ def plot_fields(fields: list[bench.Fvca5Field], path: Path) -> Figure:
     for ax, f in zip(axes, fields, strict=True):
         top = f.upper if f.upper is not None else max(f.umax, f.lower + 1e-300)
         # Within the tolerance of the violation count, a value is not outside the bounds.
-        slack = bench.DMP_TOL * (top - f.lower)
+        slack = DMP_TOL * (top - f.lower)
         mappable = ax.tripcolor(
             f.points[:, 0],
             f.points[:, 1],
@@ -201,21 +218,23 @@ def run(args: argparse.Namespace) -> int:
     schemes = _names(args.schemes, "--schemes", (*SCHEMES, AUTO))
     clouds = _names(args.clouds, "--clouds", bench.CLOUD_FAMILIES)
     sizes = _sizes(args.sizes)
-    if not 0.0 <= args.jitter < 0.5:
+    if args.jitter is not None and not 0.0 <= args.jitter < 0.5:
         raise UsageError(f"--jitter must lie in [0, 0.5) (units of dx), got {args.jitter:g}")
+    # The library's checks of the options, before any solve (and before OUT is made).
     with arguments():
-        Discretisation(eta=args.eta, kernel=args.kernel)
+        merged(Discretisation, None, "discretisation", eta=args.eta, kernel=args.kernel)
+        merged(SolverOptions, None, "solver_options", **solving)
+    given = {"jitter_amplitude": args.jitter, "seed": args.seed}
     report = bench.fvca5_report(
         tests=tests,
         schemes=schemes,
         clouds=clouds,
         sizes=sizes,
-        jitter_amplitude=args.jitter,
-        seed=args.seed,
         eta=args.eta,
         kernel=args.kernel,
-        solver_options=solving,
         progress=say,
+        **solving,
+        **{key: value for key, value in given.items() if value is not None},
     )
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

@@ -97,7 +97,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     add_volumes_argument(p)
     add_discretisation_arguments(p)
-    add_solver_arguments(p, solver="direct")
+    add_solver_arguments(p, defaults=irr.SOLVER_OPTIONS)
     add_output_arguments(
         p,
         DEFAULT_OUT,
@@ -180,7 +180,6 @@ def run(args: argparse.Namespace) -> int:
         check_volumes(args.volumes)
     case = resolve_case(args.case, args.tensor, args.solution)
     disc = discretisation(args, schemes[0])
-    solving = solver_options(args)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {str(out)!r} exists and is not a folder")
@@ -194,7 +193,7 @@ def run(args: argparse.Namespace) -> int:
         volumes=args.volumes,
         progress=progress_printer(args.quiet),
         discretisation=disc,
-        solver_options=solving,
+        **solver_options(args),
     )
     out.mkdir(parents=True, exist_ok=True)
     data = result.to_dict()

@@ -1,16 +1,23 @@
 """``anisph monotonicity``: M-matrix certificate and discrete maximum principle of a scheme on a DMP
 case, or a sweep.
 
-One case (``--case fvca5-3|wells --scheme S``): solve, certify the system matrix, check the bounds
-of the Dirichlet data, and for Lukyanov-Vuik and Schwaiger evaluate Bouchon's sufficient condition;
-writes OUT/monotonicity_<case>_<scheme>.png. Sweep (``--sweep``): anisotropy ratio x angle x scheme
-on a case's data (:func:`anisph.analysis.sweep.sweep`); writes OUT/sweep.json and one heat map
+One case (``--case fvca5-3|wells --scheme S``):
+:func:`anisph.analysis.monotonicity.analyse.analyse_case` solves it, certifies the system matrix,
+checks the bounds of the Dirichlet data and, for Lukyanov-Vuik and Schwaiger, evaluates Bouchon's
+sufficient condition; writes OUT/monotonicity_<case>_<scheme>.png (the scheme that ran). Sweep
+(``--sweep``): anisotropy ratio x angle x scheme on a case's data
+(:func:`anisph.analysis.sweep.sweep`); writes OUT/sweep.json and one heat map
 OUT/sweep_<scheme>.png per scheme.
+
+An option left out is left to the library: the defaults of
+:class:`~anisph.system.options.Discretisation`, :class:`~anisph.system.options.SolverOptions`,
+``analyse_case`` and ``sweep``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import time
@@ -19,30 +26,27 @@ from typing import Any
 
 from ..analysis import monotonicity as mono
 from ..analysis import sweep as sweeping
-from ..cases import bounded_cases, get_case
-from ..core.cloud import lattice
+from ..cases import bounded_cases
+from ..core.kernels import KERNELS
 from ..core.progress import Reporter
 from ..io.plotting import plot_violations, sweep_heatmap
-from ..operators import DEFAULT_SCHEME, SCHEMES, mfdm
-from ..system.driver import solve
-from ..system.neumann import NEUMANN_ROWS
+from ..operators import SCHEMES
+from ..operators.base import NEUMANN_ROWS
+from ..operators.positive import reduction
 from ..system.options import Discretisation, SolverOptions
-from ..system.solution import Solution
+from ..system.solvers import SOLVERS
 from ._common import (
     UsageError,
-    add_discretisation_arguments,
     add_output_arguments,
-    add_solver_arguments,
-    discretisation,
+    arguments,
+    check_scheme,
     finite,
     progress_printer,
-    solver_options,
     to_json,
 )
 
 CASES = bounded_cases()
 DEFAULT_OUT = "anisph-results"
-DEFAULT_N = 64
 
 EPILOG = f"""\
 Cases (unit square, lattice with dx = 1/n, g = 0; a monotone scheme keeps u within the data's
@@ -56,21 +60,27 @@ wrong-sign share of the system matrix A and its M-matrix verdict with the reason
 diagonal dominance, exact), Bouchon's sufficient condition as log10 of its margin for lukyanov-vuik
 and schwaiger on fvca5-3 (margin < 1 proves monotonicity; theory section 8), and for mfdm the rows
 without a positive consistent stencil (NNLS fallback), without third moments (first order), with
-boundary points or flux columns, and the Neumann rows' fallback.
+boundary points or flux columns, and the Neumann rows' fallback. The scheme reported is the one
+that ran; with --scheme auto (the default) the report also names the choice and its reason.
 
 The sweep solves the case (default fvca5-3) with K = R(angle) diag(1, 1/ratio) R^T instead of its
-own
-tensor and writes OUT/sweep.json (one entry per scheme x ratio x angle) and a heat map
+own tensor and writes OUT/sweep.json (one entry per scheme x ratio x angle) and a heat map
 OUT/sweep_<scheme>.png per scheme.
 
 examples:
   anisph monotonicity --case fvca5-3 --scheme lukyanov-vuik
   anisph monotonicity --case fvca5-3 --scheme mfdm --n 64 --json > mfdm.json
-  anisph monotonicity --case wells --scheme brookshaw --out results/ -q
+  anisph monotonicity --case wells --scheme brookshaw -o results/ -q
   anisph monotonicity --sweep
   anisph monotonicity --sweep --schemes brookshaw,lukyanov-vuik --ratios 1,100,1e4 --n 24
-  anisph monotonicity --sweep --case wells --out results/wells-sweep
+  anisph monotonicity --sweep --case wells -o results/wells-sweep
 """
+
+
+def library_default(cls: type, name: str) -> Any:
+    """The default of the field ``name`` of the dataclass ``cls``: what the library takes when the
+    option is left out (quoted in the help, never passed)."""
+    return next(f.default for f in dataclasses.fields(cls) if f.name == name)
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -85,9 +95,14 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--case", default=None, help=f"the case: {', '.join(CASES)} (default fvca5-3)")
     p.add_argument(
-        "--scheme", default=None, help=f"scheme ({', '.join(SCHEMES)}; default {DEFAULT_SCHEME})"
+        "--case", default=None, help=f"the case: {', '.join(CASES)} (default {mono.DEFAULT_CASE})"
+    )
+    p.add_argument(
+        "--scheme",
+        default=None,
+        help=f"scheme ({', '.join(SCHEMES)} or auto; default "
+        f"{library_default(Discretisation, 'scheme')})",
     )
     p.add_argument(
         "--sweep",
@@ -115,18 +130,35 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--n",
         type=int,
         default=None,
-        help=f"lattice intervals per axis, dx = 1/n (default {DEFAULT_N}; {sweeping.SWEEP_N} with "
-        "--sweep)",
+        help=f"lattice intervals per axis, dx = 1/n (default {mono.DEFAULT_N}; {sweeping.SWEEP_N} "
+        "with --sweep)",
     )
-    add_discretisation_arguments(p, gradients=False)
-    add_solver_arguments(p, solver="direct", tol=False)
+    p.add_argument(
+        "--eta",
+        type=float,
+        default=None,
+        help="h / dx; the support radius is 2h (default "
+        f"{library_default(Discretisation, 'eta'):g})",
+    )
+    p.add_argument(
+        "--kernel",
+        default=None,
+        help=f"kernel: {' or '.join(KERNELS)} (default "
+        f"{library_default(Discretisation, 'kernel')})",
+    )
+    p.add_argument(
+        "--solver",
+        default=None,
+        help=f"linear solver: {', '.join(SOLVERS)} (default "
+        f"{library_default(SolverOptions, 'solver')}; with --sweep the sweep's own)",
+    )
     p.add_argument(
         "--max-radius",
         type=float,
         default=None,
         help="mfdm: largest stencil radius in units of dx (default: per row "
-        f"max({mfdm.DEFAULT_MAX_RADIUS:g}, {mfdm.WIDTH_FACTOR:g} w), w the width of the tensor's "
-        "lattice stencil)",
+        f"max({reduction.DEFAULT_MAX_RADIUS:g}, {reduction.WIDTH_FACTOR:g} w), w the width of the "
+        "tensor's lattice stencil)",
     )
     p.add_argument(
         "--neumann-rows",
@@ -176,124 +208,45 @@ def parse_schemes(text: str) -> list[str]:
     return names
 
 
-def _check_case(case: str | None) -> str:
-    name = case if case is not None else "fvca5-3"
-    if name not in CASES:
-        raise UsageError(f"--case {name!r} is unknown; known cases: {', '.join(CASES)}")
-    return name
+def _check_case(case: str | None) -> str | None:
+    if case is not None and case not in CASES:
+        raise UsageError(f"--case {case!r} is unknown; known cases: {', '.join(CASES)}")
+    return case
 
 
-def _check_n(n: int) -> int:
-    if n < 4:
-        raise UsageError(f"--n must be an integer >= 4, got {n}")
+def _check_n(n: int | None) -> int | None:
+    if n is not None and n < mono.MIN_N:
+        raise UsageError(f"--n must be an integer >= {mono.MIN_N}, got {n}")
     return n
 
 
-def analyse_case(
-    case: str,
-    n: int,
-    discretisation: Discretisation,
-    solver_options: SolverOptions,
-    dense_check: bool,
-    progress: Reporter,
-) -> tuple[dict[str, Any], Solution, mono.DMPReport]:
-    """Solve the maximum-principle ``case`` on the (n + 1)^2 lattice and measure it: (report
-    dict, Solution, DMPReport)."""
-    say = progress
-    timings: dict[str, float] = {}
-    spec = get_case(case)
-    cloud = lattice((n + 1, n + 1))
-    problem = spec.problem(cloud)
-    lower, upper = spec.bounds
-    if dense_check and cloud.n > mono.DENSE_CHECK_MAX:
-        raise UsageError(
-            f"--dense-check needs at most {mono.DENSE_CHECK_MAX} particles, --n {n} gives {cloud.n}"
-        )
-    scheme = discretisation.scheme
-    say(f"{case}: {cloud.n} particles (n = {n}), scheme {scheme}, eta {discretisation.eta:g}")
-    geometry = discretisation.geometry(cloud)
-    solution = solve(
-        problem,
-        geometry=geometry,
-        progress=say,
-        discretisation=discretisation,
-        solver_options=solver_options,
-    )
+def _given(args: argparse.Namespace, *names: str) -> dict[str, Any]:
+    """The options among ``names`` that were given (not None), by their library name."""
+    return {name: getattr(args, name) for name in names if getattr(args, name) is not None}
 
-    t0 = time.perf_counter()
-    cert = mono.certificate(solution.matrix, dense_check=dense_check)
-    timings["certificate"] = time.perf_counter() - t0
-    # Every particle that is not a Dirichlet one: Neumann particles obey the maximum principle too.
-    check = mono.dmp(solution, lower, upper, mask=~problem.dirichlet_mask)
-    say(f"certificate in {timings['certificate']:.2f} s: {cert.reason}")
 
-    bouchon: dict[str, Any] | None = None
-    bouchon_note = ""
-    if scheme in mono.SPLIT_SCHEMES and not problem.neumann_mask.any():
-        t0 = time.perf_counter()
-        parts = mono.scheme_split(scheme, geometry, problem.mobility)
-        bouchon = mono.bouchon_margin(parts.core, parts.perturbation)
-        timings["bouchon"] = time.perf_counter() - t0
-        say(f"Bouchon margin in {timings['bouchon']:.2f} s: log10 = {bouchon['log10_margin']:.4g}")
-    elif scheme in mono.SPLIT_SCHEMES:
-        bouchon_note = (
-            f"not evaluated: the no-flow rows of the {case} system have no spherical Brookshaw core"
-        )
+def _discretisation(args: argparse.Namespace, **changes: Any) -> Discretisation | None:
+    """The Discretisation of the options given, None when none was (the library's default)."""
+    fields = {**_given(args, "eta", "kernel", "neumann_rows"), **changes}
+    if args.scheme is not None:
+        fields["scheme"] = check_scheme(args.scheme)
+    if not fields:
+        return None
+    with arguments():
+        return Discretisation(**fields)
 
-    mfdm: dict[str, Any] | None = None
-    if "mfdm" in solution.info:
-        m = solution.info["mfdm"]
-        mfdm = {
-            "max_radius": m["radii"][-1],
-            "width": m["width"],
-            "fallback": len(m["fallback"]),
-            "third_moment_dropped": len(m["third_moment_dropped"]),
-            "fallback_residual": m["fallback_residual"],
-            "stencils": m["stencils"],
-            "boundary_point_rows": m["boundary_point_rows"],
-            "flux_rows": m["flux_rows"],
-            "neumann_fallback": len(solution.info.get("neumann_fallback", ())),
-            "neumann_rows": solution.info.get("neumann_rows"),
-            "lps": m["lps"],
-            "stencils_per_second": m["stencils_per_second"],
-        }
 
-    report: dict[str, Any] = {
-        "case": case,
-        "scheme": scheme,
-        "n": n,
-        "particles": cloud.n,
-        "eta": geometry.eta,
-        "kernel": geometry.kernel.name,
-        "solver": solution.info.get("solver"),
-        "lower": check.lower,
-        "upper": check.upper,
-        "umin": check.umin,
-        "umax": check.umax,
-        "violations": check.count,
-        "dmp_tol": check.tol,
-        "undershoot": check.undershoot,
-        "overshoot": check.overshoot,
-        "wrong_sign_fraction": cert.wrong_sign_fraction,
-        "wrong_sign_count": cert.wrong_sign_count,
-        "offdiagonal_count": cert.offdiagonal_count,
-        "wrong_sign_mass_relative": cert.wrong_sign_mass_relative,
-        "is_z_matrix": cert.is_z_matrix,
-        "is_m_matrix": cert.is_m_matrix,
-        "m_matrix_decided": cert.m_matrix_decided,
-        "reason": cert.reason,
-        "inverse_nonnegative": cert.inverse_nonnegative,
-        "bouchon": bouchon,
-        "mfdm": mfdm,
-        "timings": {**solution.info.get("timings", {}), **timings},
-    }
-    if bouchon_note:
-        report["bouchon_note"] = bouchon_note
-    return report, solution, check
+def _solver_options(args: argparse.Namespace) -> SolverOptions | None:
+    """The SolverOptions of the options given, None when none was (the library's default)."""
+    fields = _given(args, "solver")
+    if not fields:
+        return None
+    with arguments():
+        return SolverOptions(**fields)
 
 
 def format_case(report: dict[str, Any]) -> str:
-    """The plain-text report of :func:`analyse_case`."""
+    """The plain-text report of :func:`~anisph.analysis.monotonicity.analyse.analyse_case`."""
     lines = [
         f"{report['case']}, {report['scheme']}: n = {report['n']} ({report['particles']} "
         "particles), "
@@ -308,6 +261,8 @@ def format_case(report: dict[str, Any]) -> str:
         f"{report['wrong_sign_mass_relative']:.3g})",
         f"  M-matrix: {'yes' if report['is_m_matrix'] else 'no'} - {report['reason']}",
     ]
+    if "auto" in report:
+        lines.insert(1, f"  scheme auto: {report['auto']['scheme']} ({report['auto']['reason']})")
     b = report["bouchon"]
     if b is not None:
         lines.append(
@@ -373,43 +328,35 @@ def _run_sweep(args: argparse.Namespace, out: Path, say: Reporter) -> int:
         raise UsageError("--scheme is for one case; the sweep takes --schemes")
     if args.dense_check:
         raise UsageError("--dense-check is for one case, not the sweep")
-    schemes = (
-        parse_schemes(args.schemes) if args.schemes is not None else list(sweeping.SWEEP_SCHEMES)
-    )
-    ratios = (
-        parse_numbers(args.ratios, "--ratios")
-        if args.ratios is not None
-        else list(sweeping.SWEEP_RATIOS)
-    )
-    angles = (
-        parse_numbers(args.angles, "--angles")
-        if args.angles is not None
-        else list(sweeping.SWEEP_ANGLES)
-    )
-    if min(ratios) < 1.0:
-        raise UsageError(
-            f"--ratios must be >= 1 (lambda_1 / lambda_2 with lambda_1 = 1), got {args.ratios!r}"
-        )
-    n = _check_n(args.n if args.n is not None else sweeping.SWEEP_N)
+    given: dict[str, Any] = {}
+    if args.schemes is not None:
+        given["schemes"] = parse_schemes(args.schemes)
+    if args.ratios is not None:
+        given["ratios"] = parse_numbers(args.ratios, "--ratios")
+        if min(given["ratios"]) < 1.0:
+            raise UsageError(
+                "--ratios must be >= 1 (lambda_1 / lambda_2 with lambda_1 = 1), got "
+                f"{args.ratios!r}"
+            )
+    if args.angles is not None:
+        given["angles"] = parse_numbers(args.angles, "--angles")
+    if _check_n(args.n) is not None:
+        given["n"] = args.n
     case = _check_case(args.case)
-    if case not in sweeping.SWEEP_CASES:
-        raise UsageError(
-            f"--case {case!r} cannot be swept; the sweep takes {', '.join(sweeping.SWEEP_CASES)}"
-        )
-    template = discretisation(args, DEFAULT_SCHEME, neumann_rows=args.neumann_rows)
-    solving = solver_options(args)
+    if case is not None:
+        if case not in sweeping.SWEEP_CASES:
+            raise UsageError(
+                f"--case {case!r} cannot be swept; the sweep takes "
+                f"{', '.join(sweeping.SWEEP_CASES)}"
+            )
+        given["case"] = case
+    if args.max_radius is not None:
+        given["scheme_options"] = {"mfdm": {"max_radius": args.max_radius}}
     result = sweeping.sweep(
-        schemes,
-        ratios,
-        angles,
-        n=n,
         progress=say,
-        case=case,
-        scheme_options=None
-        if args.max_radius is None
-        else {"mfdm": {"max_radius": args.max_radius}},
-        discretisation=template,
-        solver_options=solving,
+        discretisation=_discretisation(args),
+        solver_options=_solver_options(args),
+        **given,
     )
     out.mkdir(parents=True, exist_ok=True)
     files = []
@@ -443,14 +390,31 @@ def run(args: argparse.Namespace) -> int:
     for option in ("schemes", "ratios", "angles"):
         if getattr(args, option) is not None:
             raise UsageError(f"--{option} needs --sweep (one case takes --scheme)")
-    case = _check_case(args.case)
-    scheme = args.scheme if args.scheme is not None else DEFAULT_SCHEME
-    n = _check_n(args.n if args.n is not None else DEFAULT_N)
-    given = scheme == "mfdm" and args.max_radius is not None
-    options = {"max_radius": args.max_radius} if given else {}
-    disc = discretisation(args, scheme, neumann_rows=args.neumann_rows, options=options)
-    solving = solver_options(args)
-    report, solution, check = analyse_case(case, n, disc, solving, args.dense_check, say)
+    given: dict[str, Any] = {}
+    if _check_case(args.case) is not None:
+        given["case"] = args.case
+    if _check_n(args.n) is not None:
+        given["n"] = args.n
+    if args.dense_check:
+        n = given.get("n", mono.DEFAULT_N)
+        particles = mono.case_cloud(n).n
+        if particles > mono.DENSE_CHECK_MAX:
+            raise UsageError(
+                f"--dense-check needs at most {mono.DENSE_CHECK_MAX} particles, --n {n} gives "
+                f"{particles}"
+            )
+    mfdm_options = args.scheme == "mfdm" and args.max_radius is not None
+    disc = _discretisation(
+        args, **({"options": {"max_radius": args.max_radius}} if mfdm_options else {})
+    )
+    report, solution, check = mono.analyse_case(
+        **given,
+        discretisation=disc,
+        solver_options=_solver_options(args),
+        dense_check=args.dense_check,
+        progress=say,
+    )
+    case, scheme, n = report["case"], report["scheme"], report["n"]
     out.mkdir(parents=True, exist_ok=True)
     png = out / f"monotonicity_{case}_{scheme}.png"
     t0 = time.perf_counter()

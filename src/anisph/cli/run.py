@@ -12,6 +12,7 @@ from .. import __version__
 from ..analysis.convergence import (
     DEFAULT_TABLE_LEVELS,
     GOAL_HIGH,
+    TALK_SCHEME,
     TalkTable,
     check_levels,
     check_volumes,
@@ -66,12 +67,16 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         default=_DEFAULT_LEVELS,
         help=f"comma-separated levels n, at least 2 (default {_DEFAULT_LEVELS})",
     )
-    p.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT})")
     p.add_argument(
-        "--scheme", default="lukyanov-vuik", help="scheme (default lukyanov-vuik, the talk's)"
+        "-o", "--out", default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT})"
+    )
+    p.add_argument(
+        "--scheme",
+        default=TALK_SCHEME,
+        help=f"scheme, or auto (default {TALK_SCHEME}, the scheme of Lukyanov and Vuik's table)",
     )
     add_discretisation_arguments(p)
-    add_solver_arguments(p, solver=None)
+    add_solver_arguments(p, solver=False)
     add_volumes_argument(p)
     p.add_argument("--seed", type=int, default=0, help="jitter seed (default 0)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress on stderr")
@@ -128,7 +133,6 @@ def run(args: argparse.Namespace) -> int:
     with arguments("--volumes"):
         check_volumes(args.volumes)
     disc = discretisation(args, args.scheme)
-    solving = solver_options(args)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {str(out)!r} exists and is not a folder")
@@ -139,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         progress=say,
         discretisation=disc,
-        solver_options=solving,
+        **solver_options(args),
         volumes=args.volumes,
     )
     wall = time.perf_counter() - start

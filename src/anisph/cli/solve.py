@@ -67,7 +67,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("case", metavar="CASE.toml", help="the case file")
     p.add_argument(
         "-o",
-        "--output",
+        "--out",
         metavar="OUT",
         default=None,
         help="output directory, created if needed (default: anisph-results/<case file stem>)",
@@ -159,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
     case_path = Path(args.case)
     if not case_path.is_file():
         raise UsageError(f"{case_path}: no such case file")
-    out_dir = Path(args.output) if args.output else Path("anisph-results") / case_path.stem
+    out_dir = Path(args.out) if args.out else Path("anisph-results") / case_path.stem
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"-o {str(out_dir)!r} exists and is not a directory")
     timings: dict[str, float] = {}
@@ -243,7 +243,7 @@ def _solve_petsc(args: argparse.Namespace, comm: Any, PETSc: Any) -> int:
     case_path = Path(args.case)
     if not case_path.is_file():
         raise UsageError(f"{case_path}: no such case file")
-    out_dir = Path(args.output) if args.output else Path("anisph-results") / case_path.stem
+    out_dir = Path(args.out) if args.out else Path("anisph-results") / case_path.stem
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"-o {str(out_dir)!r} exists and is not a directory")
     if args.petsc_options:

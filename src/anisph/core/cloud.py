@@ -15,8 +15,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
-from . import compiled
 from .blocks import pair_blocks
+from .compiled.shapes import kernel_code
+from .compiled.shepard import shepard_sums
 from .kernels import Kernel, get_kernel
 
 DEFAULT_ETA = 2.0
@@ -427,8 +428,8 @@ def shepard_volumes(
     """Shepard volumes: V_I = 1 / sum_J W(r_IJ, h), the sum including J = I.
 
     One tree query of the unordered pairs within 2h; W is summed over them onto both ends, by the
-    compiled kernels for the built-in kernels (:func:`anisph.core.compiled.shepard_sums`), without
-    an ordered pair list.
+    compiled kernels for the built-in kernels (:func:`anisph.core.compiled.shepard.shepard_sums`),
+    without an ordered pair list.
 
     Parameters
     ----------
@@ -446,9 +447,9 @@ def shepard_volumes(
         raise ValueError(f"h (smoothing length) must be positive and finite, got {h}")
     n = pts.shape[0]
     half = cKDTree(pts).query_pairs(ker.support * h, output_type="ndarray")
-    code = compiled.kernel_code(ker)
+    code = kernel_code(ker)
     if code is not None:
-        total, zero = compiled.shepard_sums(half, pts, h, code, ker.sigma / h ** pts.shape[1])
+        total, zero = shepard_sums(half, pts, h, code, ker.sigma / h ** pts.shape[1])
     else:
         w = np.empty(len(half))
         zero = -1

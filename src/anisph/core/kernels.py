@@ -183,6 +183,9 @@ class WendlandC2(Kernel):
 
 KERNELS: dict[str, type[Kernel]] = {"cubic": CubicSpline, "wendland": WendlandC2}
 
+DEFAULT_KERNEL = "cubic"
+"""The kernel of every driver unless one is named."""
+
 
 def get_kernel(kernel: str | Kernel, dim: int) -> Kernel:
     """Resolve a kernel name ("cubic", "wendland") or instance for dimension ``dim``."""

@@ -14,6 +14,7 @@ from scipy.spatial import cKDTree
 
 from . import compiled
 from .blocks import pair_blocks
+from .compiled.pairs import bandwidth, pair_offsets, symmetric_pairs
 
 try:  # scipy's own O(P) COO -> CSR counting sort; private, so guarded
     from scipy.sparse._sparsetools import coo_tocsr as _coo_tocsr
@@ -38,7 +39,7 @@ class Pairs:
     r : (P,) float64
         ``|r_J - r_I| < radius``.
     radius : float
-        Search radius (2h for the kernels of :mod:`anisph.kernels`).
+        Search radius (2h for the kernels of :mod:`anisph.core.kernels`).
     points : (N, d) float64
         The particles.
 
@@ -93,7 +94,7 @@ class Pairs:
     def bandwidth(self) -> int:
         """max |J - I| over the pairs (0 without pairs): how far apart in index neighbours are."""
         if compiled.enabled():
-            return compiled.bandwidth(self.indptr, self.j)
+            return bandwidth(self.indptr, self.j)
         top = 0
         for blk in pair_blocks(len(self)):
             if blk.stop > blk.start:
@@ -112,7 +113,7 @@ class Pairs:
 
     def _fill_offsets(self) -> None:
         xt, r = (
-            compiled.pair_offsets(self.indptr, self.j, self.points)
+            pair_offsets(self.indptr, self.j, self.points)
             if compiled.enabled()
             else _offsets(self.i, self.j, self.points)
         )
@@ -173,8 +174,8 @@ def _symmetric_pairs(
     NDArray[np.float64],
     NDArray[np.float64],
 ]:
-    """numpy path of :func:`anisph.compiled.symmetric_pairs`: (i, j, indptr, xt (d, P), r), r <
-    radius."""
+    """numpy path of :func:`anisph.core.compiled.pairs.symmetric_pairs`: (i, j, indptr, xt (d, P),
+    r), r < radius."""
     n, dim = pts.shape
     npairs = 2 * len(half)
     # Both orientations grouped by row with one O(P) counting sort: scipy's own COO -> CSR kernel
@@ -234,7 +235,7 @@ def neighbour_pairs(points: ArrayLike, radius: float) -> Pairs:
     work = np.int64 if wide else INDEX_DTYPE
     index_dtype = np.int64 if n >= np.iinfo(INDEX_DTYPE).max else INDEX_DTYPE
     if compiled.enabled():
-        j, indptr, coincident = compiled.symmetric_pairs(half, pts, radius, work)
+        j, indptr, coincident = symmetric_pairs(half, pts, radius, work)
         del half
         pairs = Pairs(j.astype(index_dtype, copy=False), indptr, pts, radius)
     else:

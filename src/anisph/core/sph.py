@@ -25,7 +25,11 @@ from .assembly import (
 )
 from .blocks import pair_blocks
 from .cloud import DEFAULT_ETA, ParticleCloud
-from .kernels import Kernel, get_kernel
+from .compiled.geometry import gradient_weights, least_squares_inverse_rows, pair_moments
+from .compiled.gradients import gradient_csr
+from .compiled.inverses import small_inverse
+from .compiled.shapes import kernel_code
+from .kernels import DEFAULT_KERNEL, Kernel, get_kernel
 from .neighbours import Pairs, neighbour_pairs
 from .tensors import pair_tensor_products
 
@@ -39,6 +43,11 @@ h)."""
 GRADIENTS = ("sph", "quadratic")
 """Gradient reconstructions: the corrected SPH gradient (exact for linear p) and the local
 least-squares fit of gradient and Hessian together (exact for quadratic p)."""
+
+DEFAULT_GRADIENT = "quadratic"
+"""The <grad p> of the correction terms, the Neumann rows and the flux unless one is named: the
+least-squares fit, exact for quadratic p (``"sph"``, the talk's corrected SPH gradient, is exact
+for linear p only and loses consistency next to a truncated support)."""
 
 GRADIENT_WEIGHTS = {"sph": "sph_gradient_weights", "quadratic": "least_squares_gradient_weights"}
 """The cached :class:`Geometry` attribute holding the pair weights of each gradient method."""
@@ -55,10 +64,11 @@ def batched_inverse(c: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArra
     """Inverses and reciprocal 1-norm condition numbers of a stack of (d, d) matrices, d <= 3.
 
     Closed-form adjugate / determinant; singular matrices get rcond = 0 and a NaN inverse. With
-    numba one matrix at a time (:func:`anisph.compiled.small_inverse`, no stack-sized temporaries).
+    numba one matrix at a time (:func:`anisph.core.compiled.inverses.small_inverse`, no
+    stack-sized temporaries).
     """
     if compiled.enabled():
-        return compiled.small_inverse(c)
+        return small_inverse(c)
     d = c.shape[-1]
     if d == 1:
         det = c[:, 0, 0].copy()
@@ -99,7 +109,7 @@ class Geometry:
     eta : float
         h / dx (the smoothing length in units of the spacing; the support radius is 2h).
     kernel : "cubic", "wendland" or a Kernel instance
-    gradient : "sph" (default) or "quadratic"
+    gradient : "quadratic" (default, :data:`DEFAULT_GRADIENT`) or "sph"
         The <grad p> of every scheme's correction terms (:attr:`gradient_weights`, G, D):
         the corrected SPH gradient V_J C_I^{-T} g_IJ of the talk, exact for linear p, or the
         least-squares fit of gradient and Hessian (:attr:`least_squares_gradient_weights`), exact
@@ -110,8 +120,8 @@ class Geometry:
         self,
         cloud: ParticleCloud,
         eta: float = DEFAULT_ETA,
-        kernel: str | Kernel = "cubic",
-        gradient: str = "sph",
+        kernel: str | Kernel = DEFAULT_KERNEL,
+        gradient: str = DEFAULT_GRADIENT,
     ) -> None:
         if not isinstance(cloud, ParticleCloud):
             raise TypeError(f"cloud must be a ParticleCloud, got {type(cloud).__name__}")
@@ -150,11 +160,11 @@ class Geometry:
         None.
 
         None where the compiled kernels are off or the kernel is not one of
-        :mod:`anisph.core.kernels`' own (:func:`anisph.core.compiled.kernel_code`; the compiled
-        kernels evaluate W and F pair by pair from the offsets, so that neither the offsets nor W, F
-        are stored).
+        :mod:`anisph.core.kernels`' own (:func:`anisph.core.compiled.shapes.kernel_code`; the
+        compiled kernels evaluate W and F pair by pair from the offsets, so that neither the offsets
+        nor W, F are stored).
         """
-        code = compiled.kernel_code(self.kernel)
+        code = kernel_code(self.kernel)
         if code is None:
             return None
         sigma, d = self.kernel.sigma, self.dim
@@ -164,7 +174,7 @@ class Geometry:
     def _moments(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         kernel = self.fused_kernel()
         assert kernel is not None
-        return compiled.pair_moments(
+        return pair_moments(
             self.pairs.indptr, self.pairs.j, self.cloud.points, self.cloud.volumes, self.h, kernel
         )
 
@@ -282,7 +292,7 @@ class Geometry:
         kernel = self.fused_kernel()
         if kernel is not None:
             pairs = self.pairs
-            return compiled.gradient_weights(
+            return gradient_weights(
                 pairs.indptr,
                 pairs.j,
                 self.cloud.points,
@@ -309,7 +319,7 @@ class Geometry:
         k = d + d * (d + 1) // 2
         kernel = self.fused_kernel()
         if kernel is not None:
-            inv, rcond = compiled.least_squares_inverse_rows(
+            inv, rcond = least_squares_inverse_rows(
                 pairs.indptr, pairs.j, self.cloud.points, self.cloud.volumes, self.h, kernel
             )
         else:
@@ -339,7 +349,7 @@ class Geometry:
                 "use the 'sph' gradient."
             )
         if kernel is not None:
-            return compiled.gradient_weights(
+            return gradient_weights(
                 pairs.indptr,
                 pairs.j,
                 self.cloud.points,
@@ -406,8 +416,8 @@ class Geometry:
         N).
 
         ``tensors`` T: (N, d, d), one (d, d), or None for the identity. With numba straight from
-        the pair list (:func:`anisph.compiled.gradient_csr`); otherwise on :attr:`pattern`
-        (:func:`anisph.assembly.gradient_difference_matrix`). Same layout.
+        the pair list (:func:`anisph.core.compiled.gradients.gradient_csr`); otherwise on
+        :attr:`pattern` (:func:`anisph.core.assembly.gradient_difference_matrix`). Same layout.
         """
         d = weights.shape[1]
         if compiled.enabled():
@@ -416,9 +426,7 @@ class Geometry:
                 if tensors is None
                 else np.asarray(tensors, dtype=np.float64).reshape(-1, d, d)
             )
-            indptr, indices, data = compiled.gradient_csr(
-                self.pairs.indptr, self.pairs.j, weights, t
-            )
+            indptr, indices, data = gradient_csr(self.pairs.indptr, self.pairs.j, weights, t)
             return sp.csr_matrix((data, indices, indptr), shape=(self.n * d, self.n))
         if tensors is not None:
             weights = pair_tensor_products(tensors, self.pairs.i, weights)
@@ -475,11 +483,11 @@ def gradient_matrix(
 ) -> sp.csr_matrix:
     """Corrected SPH gradient: (G p)_(I d + a) = sum_J V_J (p_J - p_I) (C_I^{-T} g_IJ)_a, CSR (N
     d, N)."""
-    return Geometry(cloud, eta, kernel).gradient_matrix
+    return Geometry(cloud, eta, kernel, "sph").gradient_matrix
 
 
 def divergence_matrix(
     cloud: ParticleCloud, eta: float = DEFAULT_ETA, kernel: str | Kernel = "cubic"
 ) -> sp.csr_matrix:
     """Corrected SPH divergence: (D q)_I = sum_J V_J (q_J - q_I) . C_I^{-T} g_IJ, CSR (N, N d)."""
-    return Geometry(cloud, eta, kernel).divergence_matrix
+    return Geometry(cloud, eta, kernel, "sph").divergence_matrix

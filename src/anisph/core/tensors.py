@@ -279,6 +279,10 @@ def _validate(t: NDArray[np.float64], name: str, points: NDArray[np.float64] | N
         )
 
 
+MEANS = ("harmonic", "arithmetic")
+"""The pair means of :func:`pair_coefficient`."""
+
+
 def pair_coefficient(
     m: NDArray[np.float64], i: NDArray[np.integer], j: NDArray[np.integer], mean: str = "harmonic"
 ) -> NDArray[np.float64]:
@@ -287,7 +291,7 @@ def pair_coefficient(
 
     The factor 2 makes both reduce to 2m for constant m (theory §5.1; the talk's M_eff carries it).
     """
-    if mean not in ("harmonic", "arithmetic"):
+    if mean not in MEANS:
         raise ValueError(f"mean must be 'harmonic' or 'arithmetic', got {mean!r}")
     out = np.empty(len(i))
     # Block by block: block-sized temporaries are recycled, pair-list-sized ones cost fresh pages.

@@ -7,7 +7,7 @@
 :mod:`~anisph.io.grids`
     Cartesian reservoir grids (:class:`CartesianGrid`) and their particle clouds
 :mod:`~anisph.io.reservoir`
-    :func:`read_grid`: SPE10's ``spe_perm.dat`` and Eclipse-style keyword files
+    :func:`~anisph.io.reservoir.read_grid`: SPE10's ``spe_perm.dat`` and Eclipse-style keyword files
 :mod:`~anisph.io.expressions`
     the whitelisted expression language of case files
 :mod:`~anisph.io.plotting`

@@ -121,7 +121,7 @@ def plot_solution(
     title: str | None = None,
     max_arrows: int = MAX_ARROWS,
 ) -> Figure:
-    """Figure of a :class:`~anisph.solution.Solution`; written to ``path`` when given.
+    """Figure of a :class:`~anisph.system.solution.Solution`; written to ``path`` when given.
 
     2D: pressure colour map with flux arrows; 3D: the same on the slice of particles nearest the
     mid-plane z = (z_min + z_max) / 2; 1D: pressure and flux against x (with the exact solution
@@ -181,7 +181,7 @@ def _annotate(ax: Axes, texts: list[list[str]], colours: NDArray[np.float64]) ->
 
 
 def sweep_heatmap(result: Any, scheme: str, path: str | os.PathLike[str] | None = None) -> Figure:
-    """Heat maps of one scheme of a :class:`~anisph.monotonicity.SweepResult`: ratio x angle ->
+    """Heat maps of one scheme of a :class:`~anisph.analysis.sweep.SweepResult`: ratio x angle ->
     wrong-sign share, DMP overshoot.
 
     Left: the share of positive off-diagonals of A (annotated in %). Right: the overshoot
@@ -230,7 +230,7 @@ def plot_violations(
     solution: Any, report: Any, path: str | os.PathLike[str] | None = None, title: str | None = None
 ) -> Figure:
     """Scatter of a 2D solution coloured by pressure, the particles of a
-    :class:`~anisph.monotonicity.DMPReport` marked red.
+    :class:`~anisph.analysis.monotonicity.maximum_principle.DMPReport` marked red.
 
     The colour scale spans the pressure's own range, so under- and overshoots show at its ends.
     Written to ``path`` when given.

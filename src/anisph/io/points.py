@@ -34,12 +34,13 @@ import tempfile
 import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from ..core.cloud import ParticleCloud
+from ..system.fields import field_values
 from ..system.solution import Solution
 from .fvca5 import read_fvca5
 
@@ -50,7 +51,18 @@ READ_FORMATS = (".csv", ".npz", ".vtu", ".vtp", ".vtk", ".typ1")
 """Suffixes :func:`read_cloud` understands (``.typ1``: an FVCA5 mesh, see :mod:`anisph.fvca5`)."""
 
 AXES = "xyz"
-_NPZ_RESERVED = ("points", "spacing")
+
+T = TypeVar("T")
+
+NPZ_POINTS = "points"
+"""The array of an .npz archive that holds the particles' coordinates, (N, d) or (N,) in 1D."""
+
+NPZ_SPACING = "spacing"
+"""The array of an .npz archive that holds the cloud's spacing dx, a single number."""
+
+NPZ_ALIASES = {"volumes": "volume", "normals": "normal"}
+"""Array names of an .npz archive read as another name (a ParticleCloud's attribute names, as in
+``np.savez(path, points=cloud.points, volumes=cloud.volumes)``)."""
 
 
 def point_data(data: Solution | ParticleCloud) -> dict[str, NDArray[Any]]:
@@ -74,29 +86,17 @@ def point_data(data: Solution | ParticleCloud) -> dict[str, NDArray[Any]]:
         out["neumann"] = problem.neumann_mask
         pts = cloud.points
         if problem.exact_pressure is not None:
-            p = _exact(problem.exact_pressure, pts, (cloud.n,), "exact_pressure")
+            p = field_values(problem.exact_pressure, pts, (cloud.n,), "problem.exact_pressure")
             out["pressure_exact"] = p
             out["pressure_error"] = out["pressure"] - p
         if problem.exact_flux is not None:
-            u = _exact(problem.exact_flux, pts, (cloud.n, cloud.dim), "exact_flux")
+            u = field_values(problem.exact_flux, pts, (cloud.n, cloud.dim), "problem.exact_flux")
             out["flux_exact"] = u
             out["flux_error"] = out["flux"] - u
     for name, value in cloud.fields.items():
         if name not in out:
             out[name] = value
     return out
-
-
-def _exact(
-    spec: ArrayLike | Callable[..., ArrayLike],
-    pts: NDArray[np.float64],
-    shape: tuple[int, ...],
-    name: str,
-) -> NDArray[np.float64]:
-    v = np.asarray(spec(pts) if callable(spec) else spec, dtype=np.float64)
-    if v.shape != shape:
-        raise ValueError(f"problem.{name} must give shape {shape}, got {v.shape}")
-    return v
 
 
 def _suffix(path: Path, formats: tuple[str, ...], what: str) -> str:
@@ -130,13 +130,15 @@ def write(data: Solution | ParticleCloud, path: str | os.PathLike[str]) -> Path:
     elif suffix == ".csv":
         _write_csv(path, cloud, arrays)
     else:
-        for reserved in _NPZ_RESERVED:
+        for reserved in (NPZ_POINTS, NPZ_SPACING):
             if reserved in arrays:
                 raise ValueError(
                     f"field name {reserved!r} is reserved in .npz files (the cloud's {reserved}); "
                     "rename the field"
                 )
-        np.savez_compressed(path, points=cloud.points, spacing=np.float64(cloud.spacing), **arrays)
+        np.savez_compressed(
+            path, **{NPZ_POINTS: cloud.points, NPZ_SPACING: np.float64(cloud.spacing)}, **arrays
+        )
     return path
 
 
@@ -431,42 +433,71 @@ def _read_npz(path: Path) -> ParticleCloud:
             arrays = {name: archive[name] for name in archive.files}
         except ValueError as exc:
             raise ValueError(f"{path}: {exc} (only numeric and boolean arrays are read)") from None
-    for plural in ("volume", "normal"):
-        if f"{plural}s" in arrays:
-            if plural in arrays:
-                raise ValueError(
-                    f"{path}: both {plural!r} and {plural + 's'!r} are given; keep one"
-                )
-            arrays[plural] = arrays.pop(f"{plural}s")
-    if "points" not in arrays:
+    arrays = npz_names(path, arrays)
+    points = npz_points(path, arrays.pop(NPZ_POINTS))
+    spacing = None
+    if NPZ_SPACING in arrays:
+        spacing = npz_spacing(path, arrays.pop(NPZ_SPACING))
+    for name, value in arrays.items():
+        npz_dtype(path, name, value.dtype)
+    return _build(path, points, arrays, spacing=spacing)
+
+
+def npz_names(path: Path, arrays: Mapping[str, T]) -> dict[str, T]:
+    """The entries of ``arrays`` (by the array names of the archive ``path``) under the names
+    :func:`read_cloud` reads: each name of :data:`NPZ_ALIASES` renamed.
+
+    Raises
+    ------
+    ValueError
+        An alias and its name both given, or no :data:`NPZ_POINTS` array.
+    """
+    out = dict(arrays)
+    for alias, name in NPZ_ALIASES.items():
+        if alias in out:
+            if name in out:
+                raise ValueError(f"{path}: both {name!r} and {alias!r} are given; keep one")
+            out[name] = out.pop(alias)
+    if NPZ_POINTS not in out:
         raise ValueError(
-            f"{path}: no 'points' array (N, d); arrays found: {', '.join(arrays) or 'none'}"
+            f"{path}: no {NPZ_POINTS!r} array (N, d); arrays found: {', '.join(arrays) or 'none'}"
         )
-    points = np.asarray(arrays.pop("points"))
+    return out
+
+
+def npz_dtype(path: Path, name: str, dtype: np.dtype) -> None:
+    """ValueError unless the array ``name`` of the archive ``path`` holds numbers or booleans
+    (the only fields a cloud reads)."""
+    if dtype.kind not in "biuf":
+        raise ValueError(
+            f"{path}: array {name!r} has dtype {dtype}; only numbers and booleans are read"
+        )
+
+
+def npz_points(
+    path: Path, points: NDArray[Any], shape: tuple[int, ...] | None = None
+) -> NDArray[np.float64]:
+    """The ``points`` array of the archive ``path`` (or a block of its rows, the whole array of
+    ``shape``) as float64 coordinates (N, d), d in 1..3 (a 1D archive may hold (N,)); ValueError
+    otherwise."""
+    points = np.asarray(points)
+    shape = points.shape if shape is None else tuple(shape)
     if points.dtype.kind not in "iuf":
         raise ValueError(f"{path}: 'points' must be numeric, got dtype {points.dtype}")
+    if len(shape) not in (1, 2) or (len(shape) == 2 and shape[1] not in (1, 2, 3)):
+        raise ValueError(f"{path}: 'points' must have shape (N, d) with d in 1..3, got {shape}")
     points = points.astype(np.float64)
-    if points.ndim == 1:
-        points = points[:, None]
-    if points.ndim != 2 or points.shape[1] not in (1, 2, 3):
+    return points[:, None] if points.ndim == 1 else points
+
+
+def npz_spacing(path: Path, spacing: NDArray[Any]) -> float:
+    """The ``spacing`` array of the archive ``path`` as a number; ValueError unless it is one."""
+    s = np.asarray(spacing)
+    if s.shape != () or s.dtype.kind not in "iuf":
         raise ValueError(
-            f"{path}: 'points' must have shape (N, d) with d in 1..3, got {points.shape}"
+            f"{path}: 'spacing' must be a single number, got shape {s.shape}, dtype {s.dtype}"
         )
-    spacing = None
-    if "spacing" in arrays:
-        s = arrays.pop("spacing")
-        if s.shape != () or s.dtype.kind not in "iuf":
-            raise ValueError(
-                f"{path}: 'spacing' must be a single number, got shape {s.shape}, dtype {s.dtype}"
-            )
-        spacing = float(s)
-    for name, value in arrays.items():
-        if value.dtype.kind not in "biuf":
-            raise ValueError(
-                f"{path}: array {name!r} has dtype {value.dtype}; only numbers and booleans "
-                "are read"
-            )
-    return _build(path, points, arrays, spacing=spacing)
+    return float(s)
 
 
 def _read_vtk(path: Path, suffix: str) -> ParticleCloud:

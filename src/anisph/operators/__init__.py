@@ -1,13 +1,9 @@
 """The schemes: every one assembles L_h ~ div(M grad .) on the pair list as an (N, N) CSR matrix
 (theory §5).
 
-Each scheme lives in its own module with one function
-``assemble(geometry, mobility, info=None, progress=None, **options) -> scipy.sparse.csr_matrix``;
-``geometry`` is an :class:`anisph.core.sph.Geometry` (cloud, pairs, kernel, h), ``mobility`` a
-:class:`~anisph.core.tensors.TensorField`, ``info`` an optional dict the scheme fills with
-diagnostics and ``progress`` a :class:`~anisph.core.progress.Reporter` for long assemblies. A
-scheme that can be applied without its matrix also has ``operator(...)`` with the same arguments
-(lukyanov-vuik: :class:`~anisph.operators.two_step.TwoStepOperator`). Rows of interior particles
+Each scheme lives in its own module as a :class:`~anisph.operators.base.Scheme` (the contract:
+capabilities, options dataclass, :class:`~anisph.operators.base.Assembly` returned, halo reach),
+its instance ``SCHEME``; :func:`get_scheme` returns it by name. Rows of interior particles
 approximate div(M grad p); rows of boundary particles are replaced by the problem's boundary rows.
 
 :mod:`~anisph.operators.brookshaw`
@@ -26,6 +22,8 @@ approximate div(M grad p); rows of boundary particles are replaced by the proble
     two-point fluxes on the Voronoi cells in the metric of M, series means across jumps (§12)
 :mod:`~anisph.operators.auto`
     the default: a scheme chosen from the medium and the cloud (§12.4)
+:mod:`~anisph.operators.frame`
+    the metric, anisotropy and box of a medium on a cloud (voronoi's cells, auto's choice)
 """
 
 from __future__ import annotations
@@ -36,10 +34,11 @@ from typing import Any
 import scipy.sparse as sp
 
 from ..core.cloud import DEFAULT_ETA, ParticleCloud
-from ..core.kernels import Kernel, get_kernel
+from ..core.kernels import DEFAULT_KERNEL, Kernel, get_kernel
 from ..core.progress import Reporter
-from ..core.sph import Geometry
+from ..core.sph import DEFAULT_GRADIENT, Geometry
 from ..core.tensors import TensorField
+from .base import Scheme
 
 _MODULES = {
     "brookshaw": "brookshaw",
@@ -59,16 +58,42 @@ AUTO = "auto"
 
 DEFAULT_SCHEME = AUTO
 
+SCHEME_NAMES: tuple[str, ...] = (*SCHEMES, AUTO)
+"""Every name a scheme may be given by: the schemes and "auto"."""
 
-def scheme_module(name: str) -> Any:
-    """The module implementing scheme ``name`` (ValueError listing the known names otherwise)."""
-    if name == AUTO:
-        return importlib.import_module(f"{__name__}.auto")
+
+def get_scheme(name: str) -> Scheme:
+    """The :class:`Scheme` named ``name`` (one of :data:`SCHEMES`); ValueError listing the known
+    names otherwise ("auto" is resolved by :func:`resolve` first)."""
     if not isinstance(name, str) or name not in _MODULES:
-        raise ValueError(
-            f"scheme {name!r} is unknown; known schemes: {', '.join(SCHEMES)} (or {AUTO!r})"
+        hint = (
+            "; 'auto' names no scheme until resolved (anisph.operators.resolve)"
+            if name == AUTO
+            else ""
         )
-    return importlib.import_module(f"{__name__}.{_MODULES[name]}")
+        raise ValueError(
+            f"scheme {name!r} is unknown; known schemes: {', '.join(SCHEMES)} (or {AUTO!r}){hint}"
+        )
+    return importlib.import_module(f"{__name__}.{_MODULES[name]}").SCHEME
+
+
+def check_name(name: str) -> str:
+    """``name`` if it names a scheme or "auto"; ValueError listing the known names otherwise."""
+    if name != AUTO:
+        get_scheme(name)
+    return name
+
+
+def resolve(name: str, cloud: ParticleCloud, mobility: Any) -> tuple[str, dict[str, str] | None]:
+    """The scheme that ``name`` stands for on ``cloud`` with ``mobility``: ``name`` itself, or
+    for "auto" the choice of :func:`anisph.operators.auto.choose`; with the choice and its
+    reason ({"scheme", "reason"}) or None."""
+    if check_name(name) != AUTO:
+        return name, None
+    from .auto import choose
+
+    scheme, reason = choose(cloud, mobility)
+    return scheme, {"scheme": scheme, "reason": reason}
 
 
 def assemble(
@@ -86,20 +111,24 @@ def assemble(
 
     Parameters
     ----------
-    name : one of :data:`SCHEMES`
+    name : one of :data:`SCHEMES`, or "auto" (:func:`anisph.operators.auto.choose`)
     cloud : a ParticleCloud, or a ready :class:`Geometry` (which lets several schemes share one pair
         search and gradient; it fixes eta, kernel and gradient, and a contradicting value raises
         ValueError)
     mobility : anything :meth:`TensorField.coerce` accepts
-    eta : h / dx (default 2.0; support radius 2h)
-    kernel : "cubic" (default), "wendland" or a Kernel
-    info : dict filled with the scheme's diagnostics
-    gradient : the <grad p> of the correction terms, "sph" (default: the talk's scheme as specified)
-        or "quadratic", see :class:`Geometry`
+    eta : h / dx (default :data:`anisph.core.cloud.DEFAULT_ETA`; support radius 2h)
+    kernel : "cubic" (default) or "wendland", or a Kernel
+    info : dict filled with the scheme's diagnostics (``scheme``, ``nnz``, ``auto`` where chosen)
+    gradient : the <grad p> of the correction terms, "quadratic" (default, as :func:`anisph.solve`)
+        or "sph" (the talk's corrected SPH gradient), see :class:`Geometry`
     progress : receives the stages of long assemblies (:mod:`anisph.core.progress`)
-    **options : the scheme's own options
+    **options : the scheme's own options (the fields of its ``Options``)
+
+    The matrix alone: a scheme's rows with the problem's boundary points (mfdm, voronoi) and the
+    arrays besides the matrix (voronoi's cells) come from
+    ``get_scheme(name).assemble(geometry, field, options, boundary=...)``, an
+    :class:`~anisph.operators.base.Assembly`.
     """
-    module = scheme_module(name)
     if isinstance(cloud, Geometry):
         geometry = cloud
         for key, value, theirs in (
@@ -119,8 +148,16 @@ def assemble(
         geometry = Geometry(
             cloud,
             DEFAULT_ETA if eta is None else eta,
-            "cubic" if kernel is None else kernel,
-            "sph" if gradient is None else gradient,
+            DEFAULT_KERNEL if kernel is None else kernel,
+            DEFAULT_GRADIENT if gradient is None else gradient,
         )
     field = TensorField.coerce(mobility)
-    return module.assemble(geometry, field, info=info, progress=progress, **options)
+    resolved, chosen = resolve(name, geometry.cloud, field)
+    scheme = get_scheme(resolved)
+    built = scheme.assemble(geometry, field, scheme.options(options), progress=progress)
+    matrix = built.matrix
+    if info is not None:
+        info.update(scheme=resolved, nnz=matrix.nnz, **built.diagnostics)
+        if chosen is not None:
+            info["auto"] = chosen
+    return matrix

@@ -21,16 +21,22 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from ..core.cloud import ParticleCloud
 from ..core.exceptions import AnisphWarning
-from ..core.progress import Reporter
-from ..core.sph import Geometry
 from ..core.tensors import TensorField
-from . import voronoi
+from .base import Part
+from .frame import (
+    anisotropy_defect,
+    anisotropy_of,
+    box_faces,
+    log_sum,
+    metric_anisotropy,
+    metric_of,
+    metric_transform,
+)
 
 ISOTROPY_TOL = 1e-8
 """Largest cond(S M_I S) - 1 for which M counts as a multiple of its mean tensor."""
@@ -58,8 +64,8 @@ class Medium:
     jumps : whether some particle's tr M differs from one of its 2d nearest neighbours' by more
         than :data:`JUMP_RATIO`
     defect : max_I cond(S M_I S) - 1 against the log-Euclidean mean tensor
-        (:func:`anisph.operators.voronoi.anisotropy_defect`)
-    anisotropy : cond(Mbar) (:func:`anisph.operators.voronoi.metric_anisotropy`)
+        (:func:`anisph.operators.frame.anisotropy_defect`)
+    anisotropy : cond(Mbar) (:func:`anisph.operators.frame.metric_anisotropy`)
     coupling : max_I,a!=b |M_ab| / sqrt(M_aa M_bb) (0 for a diagonal field)
     """
 
@@ -78,9 +84,43 @@ class Medium:
             dim=cloud.dim,
             box=_on_box(cloud),
             jumps=_jumps(cloud.points, np.trace(tensors, axis1=1, axis2=2)),
-            defect=voronoi.anisotropy_defect(tensors, voronoi.metric_transform(tensors)),
-            anisotropy=voronoi.metric_anisotropy(tensors),
+            defect=anisotropy_defect(tensors, metric_transform(tensors)),
+            anisotropy=metric_anisotropy(tensors),
             coupling=coupling(tensors),
+        )
+
+    @classmethod
+    def of_part(cls, part: Part, boundary: NDArray[np.bool_]) -> Medium:
+        """:meth:`of` the whole cloud from a part of it (collective): sums, extremes and flags
+        over the parts' owned particles; the jump test's nearest neighbours among the part's
+        particles and ghosts. ``boundary``: the part's boundary mask."""
+        points, tensors, own = part.points, part.tensors, part.owned
+        mine = np.ascontiguousarray(tensors[own])
+        d = points.shape[1]
+        trace = np.trace(tensors, axis1=1, axis2=2)
+        jumps = False
+        if own.any():
+            k = min(part.n, 2 * d + 1)
+            _, nearest = cKDTree(points).query(points[own], k=k)
+            ratio = trace[nearest] / trace[own][:, None]
+            jumps = bool(np.max(np.maximum(ratio, 1.0 / ratio)) > JUMP_RATIO)
+        total = log_sum(mine) if len(mine) else np.zeros((d, d))
+        mean = np.asarray(part.reduce(np.ascontiguousarray(total), "sum")) / part.n
+        metric = metric_of(mean)
+        big = np.full(d, np.inf)
+        own_points = points[own]
+        low = np.asarray(part.reduce(own_points.min(axis=0) if len(mine) else big, "min"))
+        high = np.asarray(part.reduce(own_points.max(axis=0) if len(mine) else -big, "max"))
+        _, _, on_low, on_high = box_faces(own_points, low, high)
+        on_box = bool((on_low | on_high).any(axis=1)[boundary[own]].all())
+        defect = anisotropy_defect(mine, metric) if len(mine) else -1.0
+        return cls(
+            dim=d,
+            box=bool(part.reduce(on_box, "and")),
+            jumps=bool(part.reduce(jumps, "or")),
+            defect=float(part.reduce(defect, "max")),
+            anisotropy=anisotropy_of(mean),
+            coupling=float(part.reduce(coupling(mine) if len(mine) else 0.0, "max")),
         )
 
 
@@ -142,7 +182,7 @@ def coupling(tensors: NDArray[np.float64]) -> float:
 
 
 def _on_box(cloud: ParticleCloud) -> bool:
-    _, _, on_low, on_high = voronoi.box_faces(cloud.points)
+    _, _, on_low, on_high = box_faces(cloud.points)
     return bool((on_low | on_high).any(axis=1)[cloud.boundary].all())
 
 
@@ -151,24 +191,3 @@ def _jumps(points: NDArray[np.float64], trace: NDArray[np.float64]) -> bool:
     _, nearest = cKDTree(points).query(points, k=k)
     ratio = trace[nearest] / trace[:, None]
     return bool(np.max(np.maximum(ratio, 1.0 / ratio)) > JUMP_RATIO)
-
-
-def assemble(
-    geometry: Geometry,
-    mobility: TensorField,
-    info: dict[str, Any] | None = None,
-    progress: Reporter | None = None,
-    **options: Any,
-) -> sp.csr_matrix:
-    """The chosen scheme's operator (:func:`choose`); ``info["auto"]`` holds the choice and its
-    reason. :func:`anisph.solve` resolves the choice before it builds the operator, so that the
-    chosen scheme's own flux and Neumann rows apply."""
-    from . import scheme_module
-
-    scheme, reason = choose(geometry.cloud, mobility)
-    matrix = scheme_module(scheme).assemble(
-        geometry, mobility, info=info, progress=progress, **options
-    )
-    if info is not None:
-        info["auto"] = {"scheme": scheme, "reason": reason}
-    return matrix

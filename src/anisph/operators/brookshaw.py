@@ -10,20 +10,33 @@ bias of about 1 % (tr Gamma_I / d != 1 at finite h), and sees only tr M of a ful
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ..core.assembly import difference_matrix
 from ..core.progress import Reporter
 from ..core.sph import Geometry
-from ..core.tensors import TensorField, pair_coefficient
+from ..core.tensors import MEANS, TensorField, pair_coefficient
+from .base import Assembly, Capabilities, Scheme, check_choice
+from .positive import BoxBoundary
 
-SYMMETRIC_WITH_VOLUMES = True
-"""diag(V) L is symmetric (V: the scheme's volumes): :func:`anisph.solve` lets the AMG solver run
-CG on the system reduced to the unknowns."""
+
+@dataclass(frozen=True)
+class MeanOptions:
+    """The pair mean of a kernel-sum scheme.
+
+    Attributes
+    ----------
+    mean : "harmonic" (default) or "arithmetic": c_IJ = 4 m_I m_J / (m_I + m_J) (twice the
+        harmonic mean) or m_I + m_J; both give 2m for constant m
+    """
+
+    mean: str = "harmonic"
+
+    def __post_init__(self) -> None:
+        check_choice("mean", self.mean, MEANS)
 
 
 def kernel_sum_coefficients(
@@ -37,37 +50,31 @@ def kernel_sum_coefficients(
     return coeff
 
 
-def assemble(
-    geometry: Geometry,
-    mobility: TensorField,
-    info: dict[str, Any] | None = None,
-    progress: Reporter | None = None,
-    mean: str = "harmonic",
-) -> sp.csr_matrix:
-    """Brookshaw operator: (L p)_I = sum_J V_J c_IJ F_IJ (p_J - p_I), c_IJ from m = tr M / d.
+class Brookshaw(Scheme):
+    """Brookshaw operator: (L p)_I = sum_J V_J c_IJ F_IJ (p_J - p_I), c_IJ from m = tr M / d
+    (only the spherical part of M enters).
 
-    Parameters
-    ----------
-    geometry : Geometry
-        Cloud, pairs and kernel at h = eta dx (support 2h).
-    mobility : TensorField
-        Only its spherical part m = tr M / d enters.
-    info : dict, optional
-        Filled with ``scheme``, ``mean`` and ``nnz``.
-    progress : Reporter, optional
-        Receives the assembly's stages (see :mod:`anisph.core.progress`).
-    mean : "harmonic" (default) or "arithmetic"
-        c_IJ = 4 m_I m_J / (m_I + m_J) (twice the harmonic mean) or m_I + m_J; both give 2m for
-        constant m.
-
-    Returns
-    -------
-    scipy.sparse.csr_matrix, (N, N)
+    An M-matrix with Dirichlet rows, and diag(V) L is symmetric (CG on the reduced system).
+    Diagnostics: ``mean``.
     """
-    m = mobility.scalar(geometry.cloud.points)
-    matrix = difference_matrix(
-        geometry.pattern, geometry.pairs, kernel_sum_coefficients(geometry, m, mean)
-    )
-    if info is not None:
-        info.update(scheme="brookshaw", mean=mean, nnz=matrix.nnz)
-    return matrix
+
+    name = "brookshaw"
+    Options = MeanOptions
+    capabilities = Capabilities(symmetric_with_volumes=True)
+
+    def assemble(
+        self,
+        geometry: Geometry,
+        mobility: TensorField,
+        options: MeanOptions,
+        *,
+        boundary: BoxBoundary | None = None,
+        progress: Reporter | None = None,
+    ) -> Assembly:
+        m = mobility.scalar(geometry.cloud.points)
+        coeff = kernel_sum_coefficients(geometry, m, options.mean)
+        matrix = difference_matrix(geometry.pattern, geometry.pairs, coeff)
+        return Assembly(matrix, {"mean": options.mean})
+
+
+SCHEME = Brookshaw()

@@ -18,16 +18,16 @@ negative, and next to a truncated support the first-moment correction carries bo
 from __future__ import annotations
 
 from itertools import combinations_with_replacement
-from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ..core.assembly import difference_matrix, row_sums
 from ..core.progress import Reporter
 from ..core.sph import Geometry
 from ..core.tensors import TensorField
+from .base import Assembly, NoOptions, Scheme
+from .positive import BoxBoundary
 
 MOMENT_RCOND_MIN = 1e-10
 """Smallest accepted ratio of extreme eigenvalues of a particle's (symmetric) moment system."""
@@ -114,51 +114,45 @@ def moment_coefficients(geometry: Geometry, tensors: NDArray[np.float64]) -> NDA
     return out
 
 
-def assemble(
-    geometry: Geometry,
-    mobility: TensorField,
-    info: dict[str, Any] | None = None,
-    progress: Reporter | None = None,
-) -> sp.csr_matrix:
+class FullMoment(Scheme):
     """Full-moment operator: (L p)_I = sum_J w_IJ (p_J - p_I) + ((div M)_I - sum_J w_IJ x_IJ) .
-    <grad p>_I.
+    <grad p>_I, (div M) added unless the field is constant (module docstring).
 
-    Parameters
-    ----------
-    geometry : Geometry
-        Cloud, pairs and kernel at h = eta dx (support 2h).
-    mobility : TensorField
-        The full tensor M; (div M) is added unless the field is constant.
-    info : dict, optional
-        Filled with ``scheme``, ``divergence_term`` (whether (div M) . grad p was added) and
-        ``nnz``.
-    progress : Reporter, optional
-        Receives the assembly's stages (see :mod:`anisph.core.progress`).
-
-    Returns
-    -------
-    scipy.sparse.csr_matrix, (N, N)
+    No options. Diagnostics: ``divergence_term`` (whether (div M) . grad p was added).
     """
-    pairs = geometry.pairs
-    counts = pairs.counts
-    tensors = mobility.evaluate(geometry.cloud.points)
-    index, monomials = _quadratic_monomials(geometry)
-    sol = _solve_moments(
-        geometry, tensors[0] if mobility.is_constant else tensors, index, monomials
-    )
-    # w_IJ = 2 V_J F_IJ / r^2 sum_(a<=b) mu_ab B_I,ab x^a x^b; pairs are sorted by I, so
-    # per-particle values reach their pairs by np.repeat (a contiguous copy) rather than a gather at
-    # pairs.i.
-    w = np.zeros(len(pairs))
-    for p, (a, b) in enumerate(index):
-        w += np.repeat((1.0 if a == b else 2.0) * sol[:, p], counts) * monomials[p]
-    del monomials
-    w *= 2.0 * geometry.vf / pairs.r**2
-    correction = -row_sums(pairs, w[:, None] * pairs.x)
-    if not mobility.is_constant:
-        correction += geometry.tensor_divergence(tensors)
-    w += np.einsum("pk,pk->p", np.repeat(correction, counts, axis=0), geometry.gradient_weights)
-    matrix = difference_matrix(geometry.pattern, pairs, w)
-    if info is not None:
-        info.update(scheme="full-moment", divergence_term=not mobility.is_constant, nnz=matrix.nnz)
-    return matrix
+
+    name = "full-moment"
+
+    def assemble(
+        self,
+        geometry: Geometry,
+        mobility: TensorField,
+        options: NoOptions,
+        *,
+        boundary: BoxBoundary | None = None,
+        progress: Reporter | None = None,
+    ) -> Assembly:
+        pairs = geometry.pairs
+        counts = pairs.counts
+        tensors = mobility.evaluate(geometry.cloud.points)
+        index, monomials = _quadratic_monomials(geometry)
+        sol = _solve_moments(
+            geometry, tensors[0] if mobility.is_constant else tensors, index, monomials
+        )
+        # w_IJ = 2 V_J F_IJ / r^2 sum_(a<=b) mu_ab B_I,ab x^a x^b; pairs are sorted by I, so
+        # per-particle values reach their pairs by np.repeat (a contiguous copy) rather than a
+        # gather at pairs.i.
+        w = np.zeros(len(pairs))
+        for p, (a, b) in enumerate(index):
+            w += np.repeat((1.0 if a == b else 2.0) * sol[:, p], counts) * monomials[p]
+        del monomials
+        w *= 2.0 * geometry.vf / pairs.r**2
+        correction = -row_sums(pairs, w[:, None] * pairs.x)
+        if not mobility.is_constant:
+            correction += geometry.tensor_divergence(tensors)
+        w += np.einsum("pk,pk->p", np.repeat(correction, counts, axis=0), geometry.gradient_weights)
+        matrix = difference_matrix(geometry.pattern, pairs, w)
+        return Assembly(matrix, {"divergence_term": not mobility.is_constant})
+
+
+SCHEME = FullMoment()

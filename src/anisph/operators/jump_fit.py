@@ -36,6 +36,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -207,6 +208,46 @@ def solve_fit(
     t = np.empty(n_var)
     t[order] = problem.t0[order] * (1.0 + x)
     return t, equations, residual, kept
+
+
+def gathered_solver(allgather: Callable[[Any], list[Any]], rank: int) -> FitSolver:
+    """The fit of a whole cloud in parts: every part gathers the parts' equations (each of its
+    own rows) and free pairs (by the particles' numbers in the whole cloud, so that the pieces
+    join as the whole cloud numbers them), solves the one problem (:func:`solve_fit`) and takes
+    its own pairs' transmissibilities.
+
+    Parameters
+    ----------
+    allgather : the list of every part's value, in part order (a collective operation)
+    rank : this part's number
+    """
+
+    def solve(
+        problem: FitProblem,
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64], NDArray[np.bool_]]:
+        pieces = allgather(problem)
+        keys = np.vstack([piece.keys for piece in pieces])
+        unique, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+        inverse = inverse.ravel()
+        starts = np.cumsum([0] + [len(piece.keys) for piece in pieces])
+        merged = FitProblem(
+            keys=unique,
+            t0=np.concatenate([piece.t0 for piece in pieces])[first],
+            rows=np.concatenate([piece.rows for piece in pieces]),
+            cols=np.concatenate(
+                [inverse[start + piece.cols] for start, piece in zip(starts, pieces, strict=False)]
+            ),
+            vals=np.concatenate([piece.vals for piece in pieces]),
+            equations=np.concatenate([piece.equations for piece in pieces]),
+            rhs=np.concatenate([piece.rhs for piece in pieces]),
+            scale=np.concatenate([piece.scale for piece in pieces]),
+            dim=problem.dim,
+        )
+        t, equations, residual, kept = solve_fit(merged)
+        mine = inverse[starts[rank] : starts[rank] + len(problem.keys)]
+        return t[mine], equations, residual, kept
+
+    return solve
 
 
 def _least_norm(

@@ -14,84 +14,78 @@ N-term of L^S and the many small entries of L^D carry both signs: -L is not an M
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
-import scipy.sparse as sp
 
 from ..core.progress import Reporter
 from ..core.sph import Geometry
 from ..core.tensors import TensorField
-from .schwaiger import spherical_coefficients, spherical_operator
+from .base import Assembly, Capabilities, Reach, Scheme
+from .positive import BoxBoundary
+from .schwaiger import SphericalOptions, spherical_coefficients, spherical_operator
 from .two_step import TwoStepOperator
 
 
-def operator(
-    geometry: Geometry,
-    mobility: TensorField,
-    info: dict[str, Any] | None = None,
-    progress: Reporter | None = None,
-    mean: str = "harmonic",
-    normalised_only: bool = False,
-) -> TwoStepOperator | sp.csr_matrix:
-    """Lukyanov-Vuik operator unassembled: L = L^S(m) + D blockdiag(M - m I) G as a
-    :class:`TwoStepOperator`.
+class LukyanovVuik(Scheme):
+    """Lukyanov-Vuik operator: L = L^S(m = tr M / d) + D blockdiag(M - m I) G (module
+    docstring); L^D reaches 4h.
 
-    For an isotropic field (no deviatoric part) L = L^S is returned as its CSR matrix (2h
-    stencil). Parameters as :func:`assemble`; ``info`` gets the same keys but ``nnz``.
+    Options: ``mean`` (the pair mean of the spherical part, "harmonic" by default: the talk's
+    M^S_eff) and ``normalised_only`` (the spherical part without the N-term, see
+    :mod:`anisph.operators.schwaiger`). Diagnostics: those two and ``deviatoric`` (whether L^D
+    is there). :meth:`operator` gives L unassembled (:class:`TwoStepOperator`); for an isotropic
+    field (no deviatoric part) L = L^S, a CSR matrix of the 2h stencil, either way.
     """
-    points = geometry.cloud.points
-    m, deviatoric = mobility.split(points)
-    has_deviatoric = not mobility.is_isotropic and bool(np.any(deviatoric))
-    if info is not None:
-        info.update(
-            scheme="lukyanov-vuik",
-            mean=mean,
-            normalised_only=bool(normalised_only),
-            deviatoric=has_deviatoric,
+
+    name = "lukyanov-vuik"
+    Options = SphericalOptions
+    capabilities = Capabilities(matrix_free=True)
+
+    def operator(
+        self,
+        geometry: Geometry,
+        mobility: TensorField,
+        options: SphericalOptions,
+        *,
+        boundary: BoxBoundary | None = None,
+        progress: Reporter | None = None,
+    ) -> Assembly:
+        points = geometry.cloud.points
+        m, deviatoric = mobility.split(points)
+        has_deviatoric = not mobility.is_isotropic and bool(np.any(deviatoric))
+        diagnostics = {
+            "mean": options.mean,
+            "normalised_only": bool(options.normalised_only),
+            "deviatoric": has_deviatoric,
+        }
+        if not has_deviatoric:
+            spherical = spherical_operator(
+                geometry, m, mean=options.mean, normalised_only=options.normalised_only
+            )
+            return Assembly(spherical, diagnostics)
+        coeff = spherical_coefficients(
+            geometry, m, mean=options.mean, normalised_only=options.normalised_only
         )
-    if not has_deviatoric:
-        return spherical_operator(geometry, m, mean=mean, normalised_only=normalised_only)
-    spherical = spherical_coefficients(geometry, m, mean=mean, normalised_only=normalised_only)
-    return TwoStepOperator(
-        geometry, deviatoric[0] if mobility.is_constant else deviatoric, plus=spherical
-    )
+        L = TwoStepOperator(
+            geometry, deviatoric[0] if mobility.is_constant else deviatoric, plus=coeff
+        )
+        return Assembly(L, diagnostics)
+
+    def assemble(
+        self,
+        geometry: Geometry,
+        mobility: TensorField,
+        options: SphericalOptions,
+        *,
+        boundary: BoxBoundary | None = None,
+        progress: Reporter | None = None,
+    ) -> Assembly:
+        built = self.operator(geometry, mobility, options, progress=progress)
+        built.operator = built.matrix
+        return built
+
+    def reach(self, options: SphericalOptions, reach: Reach) -> float:
+        """Products of two 2h stencils: 4h."""
+        return 2.0 * reach.pairs
 
 
-def assemble(
-    geometry: Geometry,
-    mobility: TensorField,
-    info: dict[str, Any] | None = None,
-    progress: Reporter | None = None,
-    mean: str = "harmonic",
-    normalised_only: bool = False,
-) -> sp.csr_matrix:
-    """Lukyanov-Vuik operator: L = L^S(m = tr M / d) + D blockdiag(M - m I) G.
-
-    Parameters
-    ----------
-    geometry : Geometry
-        Cloud, pairs and kernel at h = eta dx (support 2h; L^D reaches 4h).
-    mobility : TensorField
-        The full tensor M.
-    info : dict, optional
-        Filled with ``scheme``, ``mean``, ``normalised_only``, ``deviatoric`` (whether L^D was
-        assembled) and ``nnz``.
-    progress : Reporter, optional
-        Receives the assembly's stages (see :mod:`anisph.core.progress`).
-    mean : "harmonic" (default, the talk's M^S_eff) or "arithmetic"
-        Pair mean of the spherical part.
-    normalised_only : bool
-        Spherical part without the N-term (see :mod:`anisph.operators.schwaiger`).
-
-    Returns
-    -------
-    scipy.sparse.csr_matrix, (N, N)
-    """
-    L = operator(
-        geometry, mobility, info=info, progress=progress, mean=mean, normalised_only=normalised_only
-    )
-    matrix = L.tocsr() if isinstance(L, TwoStepOperator) else L
-    if info is not None:
-        info["nnz"] = matrix.nnz
-    return matrix
+SCHEME = LukyanovVuik()

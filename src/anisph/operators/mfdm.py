@@ -16,18 +16,18 @@ for rotated tensors (theory §9).
 
 Width (theory §5.5): a positive stencil with the second moments of M needs offsets nearly along
 M's principal directions. On a lattice the shortest such stencil is that of Selling's reduction
-M = sum_k rho_k e_k e_k^T (:func:`anisph.operators.positive.selling`); its width w(M) =
+M = sum_k rho_k e_k e_k^T (:func:`anisph.operators.positive.reduction.selling`); its width w(M) =
 max |e_k| grows with the anisotropy (up to ~sqrt(kappa) / 2: for R(40 deg) diag(1, 1e-3) R^T the
 offsets (1, 1), (5, 4), (6, 5), w = 7.8 dx; at 67.5 deg (1, 2), (1, 3), (2, 5), w = 5.4 dx).
 Hence the default radii of row I: from max(2h, w(M_I)) up to max(DEFAULT_MAX_RADIUS, WIDTH_FACTOR
-w(M_I)) dx, growing by :data:`anisph.operators.positive.RADIUS_GROWTH`, and the candidates beyond
-2h in an ellipse along M_I's principal axis (METRIC_BLEND). Within w of the boundary the particles
-alone carry no such stencil; with the problem's boundary (``boundary``, which :func:`anisph.solve`
-passes) the rows also take
+w(M_I)) dx, growing by :data:`anisph.operators.positive.stencils.RADIUS_GROWTH`, and the
+candidates beyond 2h in an ellipse along M_I's principal axis (METRIC_BLEND). Within w of the
+boundary the particles alone carry no such stencil; with the problem's boundary (``boundary``,
+which :func:`anisph.solve` passes) the rows also take
 
 - boundary points: where a ray of the stencil leaves the box through its Dirichlet part, the exit
   point y with the data p_D(y) (Shortley-Weller): s_y (p_D(y) - p_I) goes to the diagonal and to
-  the right-hand side ``info["boundary_rhs"]``;
+  the right-hand side (:attr:`anisph.operators.base.Assembly.boundary_rhs`);
 - flux columns next to Neumann particles: each one's no-flow (or flux) condition enters the
   moments through a free multiplier lambda_B (:mod:`anisph.operators.positive`), lambda_B q_B to
   the right-hand side;
@@ -38,7 +38,8 @@ d^4 p / d e_k^4, so its constant grows like w^2 against a compact stencil.
 
 Robustness (a stencil may not exist within R):
 
-1. the LP with third moments at the radii of the row (:func:`anisph.operators.positive.radii`);
+1. the LP with third moments at the radii of the row
+   (:func:`anisph.operators.positive.stencils.radii`);
 2. rows infeasible at every radius, and rows next to the boundary infeasible at a radius that
    reaches it (they try this set at that radius first): the LP without third moments (with the
    flux columns) at the same radii (listed in ``info["mfdm"]["third_moment_dropped"]``:
@@ -48,8 +49,8 @@ Robustness (a stencil may not exist within R):
    and warned with :class:`anisph.core.exceptions.AnisphWarning` — never silent.
 
 The LPs are solved in scaled units (e_J = d_J / dx, s^_J = s_J dx^2 / mu_I, mu_I = tr M_I / d)
-by :func:`anisph.operators.positive.positive_stencils`, which verifies every solution, shares one
-LP among equal neighbourhoods and spreads the rest over workers.
+by :func:`anisph.operators.positive.stencils.positive_stencils`, which verifies every solution,
+shares one LP among equal neighbourhoods and spreads the rest over workers.
 
 Particles that are not unknowns (boundary particles; with ``boundary``, also interior Dirichlet
 particles) get zero rows: the problem replaces them by its boundary rows. The scheme's Neumann rows
@@ -60,10 +61,11 @@ that the whole system stays an M-matrix.
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing
 import time
 import warnings
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -73,22 +75,17 @@ from ..core.exceptions import AnisphWarning
 from ..core.progress import Reporter
 from ..core.sph import Geometry
 from ..core.tensors import TensorField
+from .base import Assembly, Capabilities, Part, Reach, Scheme, check_bool, check_choice
 from .positive import (
     BACKENDS,
     BoxBoundary,
+    default_max_radius,
     default_processes,
     moment_indices,
     positive_stencils,
     selling,
     stencil_width,
 )
-
-DEFAULT_MAX_RADIUS = 6.0
-"""Floor of the default largest radius, in units of dx (not h)."""
-
-WIDTH_FACTOR = 2.5
-"""Default largest radius of row I: max(DEFAULT_MAX_RADIUS, WIDTH_FACTOR w(M_I)) dx, w the width
-of M_I's lattice stencil (rows of jittered clouds need up to ~2 w at anisotropy 1e-3)."""
 
 METRIC_BLEND = 0.1
 """theta of the candidate ellipse beyond 2h: |d| < R and d^T P^-1 d < R^2 with P = M^ / lambda_max
@@ -97,15 +94,6 @@ across."""
 
 COST_POWER = 3.0
 """q of the LP cost sum_J |e_J|^q s_J (Seibold's |d|^3)."""
-
-DEFAULT_NEUMANN_ROWS = "positive"
-"""Neumann rows of this scheme unless the discretisation says otherwise: positive flux stencils,
-which keep the system an M-matrix."""
-
-BOUNDARY_POINTS = True
-"""The driver passes the problem's boundary (``boundary=``, a BoxBoundary) to :func:`assemble`,
-except with pair fluxes (``flux="pairs"`` reads the stencils from the matrix; boundary points put
-part of them in the data)."""
 
 
 def moment_rhs(
@@ -122,13 +110,6 @@ def moment_rhs(
     return out
 
 
-def default_max_radius(tensors: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The default largest candidate radius in dx of rows with tensors M (K, d, d) or (d, d):
-    max(DEFAULT_MAX_RADIUS, WIDTH_FACTOR w(M)), w the width of M's lattice stencil (the reach of
-    an mfdm row)."""
-    return np.maximum(DEFAULT_MAX_RADIUS, WIDTH_FACTOR * stencil_width(tensors))
-
-
 def _metric(mhat: NDArray[np.float64]) -> NDArray[np.float64]:
     """G = P^-1, P = M^ / lambda_max + theta I, (K, d, d)."""
     lam, vec = np.linalg.eigh(mhat)
@@ -136,100 +117,138 @@ def _metric(mhat: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.einsum("kab,kb,kcb->kac", vec, 1.0 / p, vec)
 
 
-def assemble(
-    geometry: Geometry,
-    mobility: TensorField,
-    info: dict[str, Any] | None = None,
-    progress: Reporter | None = None,
-    *,
-    max_radius: float | None = None,
-    third_moments: bool = True,
-    processes: int | None = None,
-    cache: bool = True,
-    backend: str = "auto",
-    metric: bool = True,
-    boundary: BoxBoundary | None = None,
-) -> sp.csr_matrix:
-    """MFDM positive stencils: (L p)_I = sum_J s_J (p_J - p_I), s >= 0 from Seibold's LP, CSR (N,
-    N).
+@dataclass(frozen=True)
+class MfdmOptions:
+    """The options of mfdm's positive stencils.
 
-    Parameters
+    Attributes
     ----------
-    geometry : Geometry
-        Cloud and pair radius 2h = 2 eta dx.
-    mobility : TensorField
-        M (full, heterogeneous); b_I = div M from ``geometry.tensor_divergence`` unless constant.
-    info : dict, optional
-        Receives ``info["mfdm"]``: radii (dx, tried), radius_counts {radius in dx: particles},
-        third_moment_dropped, fallback (particle indices), fallback_residual, max_residual,
-        stencils, lps (LPs solved), lp_failures (LPs that failed for another reason than
-        infeasibility, or whose solution missed the tolerance; such a particle moves on like an
-        infeasible one), cache_hits, cache_hit_rate, seconds, stencils_per_second, backend,
-        processes, nnz_per_row, width (w(M) in dx, largest), boundary_point_rows, flux_rows
-        (rows using boundary points / flux columns); with ``boundary`` also
-        ``info["boundary_rhs"]`` (N,), the rows' data terms sum_y s_y p_D(y) + lambda q_N, to be
-        added to the right-hand side g of A = -L.
-    progress : Reporter, optional
-        One task per constraint set and radius step (its LPs), and a summary line.
-    max_radius : float, optional
-        Largest candidate radius **in units of dx** for every row (at least 2h / dx); default
-        per row max(DEFAULT_MAX_RADIUS, WIDTH_FACTOR w(M_I)).
-    third_moments : bool
-        Impose sum_J s_J d_J (x) d_J (x) d_J = 0 where feasible (default; order 2 for rotated
-        tensors).
-    processes : int, optional
-        Workers for the LPs (threads for the compiled simplex, forked processes otherwise);
-        default: the CPUs available. The result does not depend on it.
-    cache : bool
-        Solve one LP per distinct quantised neighbourhood and right-hand side (default).
+    max_radius : largest candidate radius **in units of dx** for every row (at least 2h / dx,
+        checked on assembly); None (default): per row max(DEFAULT_MAX_RADIUS, WIDTH_FACTOR w(M_I))
+    third_moments : impose sum_J s_J d_J (x) d_J (x) d_J = 0 where feasible (default; order 2
+        for rotated tensors)
+    processes : workers for the LPs (threads for the compiled simplex, forked processes
+        otherwise); None (default): the CPUs available. The result does not depend on it.
+    cache : solve one LP per distinct quantised neighbourhood and right-hand side (default)
     backend : "auto", "simplex", "highs" or "linprog"
         "simplex": the compiled batch simplex (:mod:`anisph.operators.simplex`); "highs": the
         HiGHS binding directly (SciPy's bundled one or highspy); "linprog":
-        ``scipy.optimize.linprog(method="highs")``; "auto": the simplex with the compiled kernels,
-        else the first available (benchmarks/bench_mfdm.py).
-    metric : bool
-        Candidates beyond 2h in the ellipse of M_I (default) instead of the disc.
-    boundary : BoxBoundary, optional
-        The box, its Dirichlet and flux parts and their data: boundary points and flux columns
-        for the rows next to it, rows only for its ``unknown`` particles.
-
-    Returns
-    -------
-    scipy.sparse.csr_matrix
-        Off-diagonals s_J >= 0, diagonal -sum_J s_J (boundary points included); zero rows for
-        the particles that are not unknowns (the problem replaces them).
+        ``scipy.optimize.linprog(method="highs")``; "auto": the simplex with the compiled
+        kernels, else the first available (benchmarks/bench_mfdm.py).
+    metric : candidates beyond 2h in the ellipse of M_I (default) instead of the disc
     """
+
+    max_radius: float | None = None
+    third_moments: bool = True
+    processes: int | None = None
+    cache: bool = True
+    backend: str = "auto"
+    metric: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("third_moments", "cache", "metric"):
+            check_bool(name, getattr(self, name))
+        check_choice("backend", self.backend, BACKENDS)
+        processes = self.processes
+        if processes is not None and (
+            isinstance(processes, bool)
+            or not isinstance(processes, (int, np.integer))
+            or processes < 1
+        ):
+            raise ValueError(f"processes must be a positive integer, got {processes!r}")
+        if (
+            processes is not None
+            and processes > 1
+            and self.backend in ("highs", "linprog")
+            and "fork" not in multiprocessing.get_all_start_methods()
+        ):
+            raise ValueError(
+                f"processes > 1 with backend={self.backend!r} needs the 'fork' start method, not "
+                "available on this platform"
+            )
+        if self.max_radius is not None:
+            radius = float(self.max_radius)
+            if not np.isfinite(radius):
+                raise ValueError(
+                    f"max_radius (in units of dx) must be finite, got {self.max_radius}"
+                )
+            object.__setattr__(self, "max_radius", radius)
+
+
+class Mfdm(Scheme):
+    """MFDM positive stencils: (L p)_I = sum_J s_J (p_J - p_I), s >= 0 from Seibold's LP
+    (module docstring); options :class:`MfdmOptions`.
+
+    With the problem's box boundary (``boundary``), boundary points and flux columns for the
+    rows next to it (their data terms in :attr:`Assembly.boundary_rhs`), rows only for its
+    ``unknown`` particles. Off-diagonals s_J >= 0, diagonal -sum_J s_J (boundary points included);
+    zero rows for the particles that are not unknowns (the problem replaces them). Its Neumann
+    rows are positive stencils too (an M-matrix system).
+
+    Diagnostics ``mfdm``: radii (dx, tried), radius_counts {radius in dx: particles},
+    third_moment_dropped, fallback (particle indices), fallback_residual, max_residual,
+    stencils, lps (LPs solved), lp_failures (LPs that failed for another reason than
+    infeasibility, or whose solution missed the tolerance; such a particle moves on like an
+    infeasible one), cache_hits, cache_hit_rate, seconds, stencils_per_second, backend,
+    processes, nnz_per_row, width (w(M) in dx, largest), boundary_point_rows, flux_rows (rows
+    using boundary points / flux columns).
+    """
+
+    name = "mfdm"
+    Options = MfdmOptions
+    # With pair fluxes read from the matrix, boundary points would put part of them in the data.
+    capabilities = Capabilities(
+        default_neumann_rows="positive",
+        boundary_points=True,
+        positive_stencils=True,
+        index_lists=(("mfdm", "fallback"), ("mfdm", "third_moment_dropped")),
+    )
+
+    def assemble(
+        self,
+        geometry: Geometry,
+        mobility: TensorField,
+        options: MfdmOptions,
+        *,
+        boundary: BoxBoundary | None = None,
+        progress: Reporter | None = None,
+    ) -> Assembly:
+        return _stencils(geometry, mobility, options, boundary, progress)
+
+    def reach(self, options: MfdmOptions, reach: Reach) -> float:
+        """The largest candidate radius."""
+        radius = self.candidate_radius(options)
+        return max(reach.positive_radius if radius is None else radius, reach.pairs)
+
+    def candidate_radius(self, options: MfdmOptions) -> float | None:
+        return options.max_radius
+
+    def for_part(self, options: MfdmOptions, part: Part) -> MfdmOptions:
+        """One LP worker: forked workers inside each part's process would oversubscribe."""
+        return dataclasses.replace(options, processes=1)
+
+
+SCHEME = Mfdm()
+
+
+def _stencils(
+    geometry: Geometry,
+    mobility: TensorField,
+    options: MfdmOptions,
+    boundary: BoxBoundary | None,
+    progress: Reporter | None,
+) -> Assembly:
+    """The stencils of :class:`Mfdm` (its docstring)."""
     t0 = time.perf_counter()
     if not isinstance(geometry, Geometry):
         raise TypeError(f"geometry must be a Geometry, got {type(geometry).__name__}")
     if not isinstance(mobility, TensorField):
         raise TypeError(f"mobility must be a TensorField, got {type(mobility).__name__}")
-    for name, value in (("third_moments", third_moments), ("cache", cache), ("metric", metric)):
-        if not isinstance(value, (bool, np.bool_)):
-            raise TypeError(f"{name} must be a bool, got {type(value).__name__}")
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
     if boundary is not None and not isinstance(boundary, BoxBoundary):
         raise TypeError(f"boundary must be a BoxBoundary, got {type(boundary).__name__}")
-    if processes is None:
-        processes = default_processes()
-    elif (
-        isinstance(processes, bool) or not isinstance(processes, (int, np.integer)) or processes < 1
-    ):
-        raise ValueError(f"processes must be a positive integer, got {processes!r}")
-    elif (
-        processes > 1
-        and backend in ("highs", "linprog")
-        and "fork" not in multiprocessing.get_all_start_methods()
-    ):
-        raise ValueError(
-            f"processes > 1 with backend={backend!r} needs the 'fork' start method, not available "
-            "on this platform"
-        )
-    if boundary is not None and info is None:
-        raise ValueError(
-            "boundary: the rows' data terms come back in info['boundary_rhs']; pass info="
-        )
+    max_radius, third_moments, backend = options.max_radius, options.third_moments, options.backend
+    cache, metric = options.cache, options.metric
+    processes = default_processes() if options.processes is None else options.processes
 
     cloud = geometry.cloud
     dx = cloud.spacing
@@ -237,8 +256,7 @@ def assemble(
     n = cloud.n
     first = geometry.pairs.radius / dx
     if max_radius is not None:
-        max_radius = float(max_radius)
-        if not np.isfinite(max_radius) or max_radius < first * (1 - 1e-12):
+        if max_radius < first * (1 - 1e-12):
             raise ValueError(
                 "max_radius (in units of dx) must be finite and at least the pair radius 2h / dx "
                 f"= {first:.6g}, got {max_radius}"
@@ -330,43 +348,43 @@ def assemble(
     )
     matrix.sort_indices()
 
-    if info is not None:
-        if boundary is not None:
-            data = w_points * boundary.dirichlet_at(found.boundary_points)
-            # lambda = lambda^ / dx in physical units (the moments are scaled by mu / dx).
-            flux = (
-                found.flux_weights / dx * boundary.neumann_values[found.flux_cols]
-                if found.flux_rows.size
-                else np.zeros(0)
-            )
-            info["boundary_rhs"] = np.bincount(
-                found.boundary_rows, weights=data, minlength=n
-            ) + np.bincount(found.flux_rows, weights=flux, minlength=n)
-        seconds = time.perf_counter() - t0
-        stencils = int(inner.size)
-        info["mfdm"] = {
-            "radii": found.radii,
-            "radius_unit": "dx",
-            "radius_counts": found.radius_counts,
-            "width": float(width.max()) if width.size else 0.0,
-            "third_moments": bool(third_moments),
-            "third_moment_dropped": sorted(int(i) for i in dropped),
-            "fallback": [int(i) for i in fallback],
-            "fallback_residual": found.fallback_residual,
-            "max_residual": found.max_residual,
-            "stencils": stencils,
-            "boundary_point_rows": int(np.unique(found.boundary_rows).size),
-            "flux_rows": int(np.unique(found.flux_rows).size),
-            "lps": found.lps,
-            "lp_failures": found.lp_failures,
-            "cache_hits": found.cache_hits,
-            "cache_hit_rate": found.cache_hits / (found.lps + found.cache_hits)
-            if found.lps + found.cache_hits
-            else 0.0,
-            "seconds": seconds,
-            "stencils_per_second": stencils / seconds if seconds > 0 else float("inf"),
-            "backend": found.backend,
-            "processes": int(processes),
-            "nnz_per_row": float(len(w)) / stencils if stencils else 0.0,
-        }
-    return matrix
+    boundary_rhs = None
+    if boundary is not None:
+        data = w_points * boundary.dirichlet_at(found.boundary_points)
+        # lambda = lambda^ / dx in physical units (the moments are scaled by mu / dx).
+        flux = (
+            found.flux_weights / dx * boundary.neumann_values[found.flux_cols]
+            if found.flux_rows.size
+            else np.zeros(0)
+        )
+        boundary_rhs = np.bincount(found.boundary_rows, weights=data, minlength=n) + np.bincount(
+            found.flux_rows, weights=flux, minlength=n
+        )
+    seconds = time.perf_counter() - t0
+    stencils = int(inner.size)
+    report = {
+        "radii": found.radii,
+        "radius_unit": "dx",
+        "radius_counts": found.radius_counts,
+        "width": float(width.max()) if width.size else 0.0,
+        "third_moments": bool(third_moments),
+        "third_moment_dropped": sorted(int(i) for i in dropped),
+        "fallback": [int(i) for i in fallback],
+        "fallback_residual": found.fallback_residual,
+        "max_residual": found.max_residual,
+        "stencils": stencils,
+        "boundary_point_rows": int(np.unique(found.boundary_rows).size),
+        "flux_rows": int(np.unique(found.flux_rows).size),
+        "lps": found.lps,
+        "lp_failures": found.lp_failures,
+        "cache_hits": found.cache_hits,
+        "cache_hit_rate": found.cache_hits / (found.lps + found.cache_hits)
+        if found.lps + found.cache_hits
+        else 0.0,
+        "seconds": seconds,
+        "stencils_per_second": stencils / seconds if seconds > 0 else float("inf"),
+        "backend": found.backend,
+        "processes": int(processes),
+        "nnz_per_row": float(len(w)) / stencils if stencils else 0.0,
+    }
+    return Assembly(matrix, {"mfdm": report}, boundary_rhs=boundary_rhs)

@@ -12,7 +12,7 @@ normalised-only variant (kappa, no N-term) keeps it but keeps the first-moment e
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -24,7 +24,28 @@ from ..core.blocks import pair_blocks
 from ..core.progress import Reporter
 from ..core.sph import Geometry
 from ..core.tensors import TensorField, pair_tensor_products
-from .brookshaw import kernel_sum_coefficients
+from .base import Assembly, Scheme, check_bool
+from .brookshaw import MeanOptions, kernel_sum_coefficients
+from .positive import BoxBoundary
+
+
+@dataclass(frozen=True)
+class SphericalOptions(MeanOptions):
+    """The options of the corrected kernel sums (schwaiger, lukyanov-vuik's spherical part).
+
+    Attributes
+    ----------
+    mean : "harmonic" (default) or "arithmetic", the pair mean c_IJ
+        (:func:`anisph.core.tensors.pair_coefficient`)
+    normalised_only : keep kappa, drop the N-term: an M-matrix, not consistent next to a truncated
+        support
+    """
+
+    normalised_only: bool = False
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_bool("normalised_only", self.normalised_only)
 
 
 def normalisation(geometry: Geometry) -> NDArray[np.float64]:
@@ -106,40 +127,32 @@ def spherical_operator(
     return difference_matrix(geometry.pattern, geometry.pairs, coeff)
 
 
-def assemble(
-    geometry: Geometry,
-    mobility: TensorField,
-    info: dict[str, Any] | None = None,
-    progress: Reporter | None = None,
-    mean: str = "harmonic",
-    normalised_only: bool = False,
-) -> sp.csr_matrix:
-    """Schwaiger operator: (L p)_I = kappa_I [ sum_J V_J c_IJ F_IJ (p_J - p_I) - 2 m_I N_I . <grad
-    p>_I ].
+class Schwaiger(Scheme):
+    """Schwaiger operator: (L p)_I = kappa_I [ sum_J V_J c_IJ F_IJ (p_J - p_I) - 2 m_I N_I .
+    <grad p>_I ] for m = tr M / d (only the spherical part of M enters).
 
-    Parameters
-    ----------
-    geometry : Geometry
-        Cloud, pairs and kernel at h = eta dx (support 2h).
-    mobility : TensorField
-        Only its spherical part m = tr M / d enters.
-    info : dict, optional
-        Filled with ``scheme``, ``mean``, ``normalised_only`` and ``nnz``.
-    progress : Reporter, optional
-        Receives the assembly's stages (see :mod:`anisph.core.progress`).
-    mean : "harmonic" (default) or "arithmetic"
-        Pair mean c_IJ (see :func:`anisph.tensors.pair_coefficient`).
-    normalised_only : bool
-        Keep kappa, drop the N-term: an M-matrix, not consistent next to a truncated support.
-
-    Returns
-    -------
-    scipy.sparse.csr_matrix, (N, N)
+    Diagnostics: ``mean``, ``normalised_only``.
     """
-    m = mobility.scalar(geometry.cloud.points)
-    matrix = spherical_operator(geometry, m, mean=mean, normalised_only=normalised_only)
-    if info is not None:
-        info.update(
-            scheme="schwaiger", mean=mean, normalised_only=bool(normalised_only), nnz=matrix.nnz
+
+    name = "schwaiger"
+    Options = SphericalOptions
+
+    def assemble(
+        self,
+        geometry: Geometry,
+        mobility: TensorField,
+        options: SphericalOptions,
+        *,
+        boundary: BoxBoundary | None = None,
+        progress: Reporter | None = None,
+    ) -> Assembly:
+        m = mobility.scalar(geometry.cloud.points)
+        matrix = spherical_operator(
+            geometry, m, mean=options.mean, normalised_only=options.normalised_only
         )
-    return matrix
+        return Assembly(
+            matrix, {"mean": options.mean, "normalised_only": bool(options.normalised_only)}
+        )
+
+
+SCHEME = Schwaiger()

@@ -22,7 +22,6 @@ built on it needs the iterations of the one built on the full matrix (benchmarks
 from __future__ import annotations
 
 from functools import cached_property
-from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -34,6 +33,8 @@ from ..core.assembly import difference_matrix
 from ..core.progress import Reporter
 from ..core.sph import Geometry
 from ..core.tensors import TensorField
+from .base import Assembly, NoOptions, Reach, Scheme
+from .positive import BoxBoundary
 
 
 def two_step_matrix(
@@ -75,35 +76,30 @@ def two_step_matrix(
     )
 
 
-def assemble(
-    geometry: Geometry,
-    mobility: TensorField,
-    info: dict[str, Any] | None = None,
-    progress: Reporter | None = None,
-) -> sp.csr_matrix:
-    """Two-step operator: (L p)_I = sum_J V_J (M_J <grad p>_J - M_I <grad p>_I) . g~_IJ, L = D
-    blockdiag(M) G.
+class TwoStep(Scheme):
+    """Two-step operator alone: (L p)_I = sum_J V_J (M_J <grad p>_J - M_I <grad p>_I) . g~_IJ,
+    L = D blockdiag(M) G; the stencil reaches 4h. No options, no diagnostics."""
 
-    Parameters
-    ----------
-    geometry : Geometry
-        Cloud, pairs and kernel at h = eta dx (support 2h; the stencil reaches 4h).
-    mobility : TensorField
-        The full tensor M.
-    info : dict, optional
-        Filled with ``scheme`` and ``nnz``.
-    progress : Reporter, optional
-        Receives the assembly's stages (see :mod:`anisph.core.progress`).
+    name = "two-step"
 
-    Returns
-    -------
-    scipy.sparse.csr_matrix, (N, N)
-    """
-    tensors = mobility.evaluate(geometry.cloud.points)
-    matrix = two_step_matrix(geometry, tensors[0] if mobility.is_constant else tensors)
-    if info is not None:
-        info.update(scheme="two-step", nnz=matrix.nnz)
-    return matrix
+    def assemble(
+        self,
+        geometry: Geometry,
+        mobility: TensorField,
+        options: NoOptions,
+        *,
+        boundary: BoxBoundary | None = None,
+        progress: Reporter | None = None,
+    ) -> Assembly:
+        tensors = mobility.evaluate(geometry.cloud.points)
+        return Assembly(two_step_matrix(geometry, tensors[0] if mobility.is_constant else tensors))
+
+    def reach(self, options: NoOptions, reach: Reach) -> float:
+        """Products of two 2h stencils: 4h."""
+        return 2.0 * reach.pairs
+
+
+SCHEME = TwoStep()
 
 
 class TwoStepOperator(spla.LinearOperator):

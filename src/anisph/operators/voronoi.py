@@ -45,6 +45,8 @@ must lie on that box (ValueError otherwise), in 2D or 3D.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -54,11 +56,24 @@ from numpy.typing import NDArray
 from scipy.spatial import Delaunay, cKDTree
 
 from ..core.assembly import listed_gradient_matrix
+from ..core.hashing import GOLDEN_GAMMA, splitmix64
 from ..core.progress import Reporter
 from ..core.sph import Geometry
 from ..core.tensors import TensorField
-from .jump_fit import FitSolver
+from .base import Assembly, Capabilities, Part, Reach, Scheme, check_bool
+from .frame import (
+    BOX_TOLERANCE,
+    Frame,
+    anisotropy_defect,
+    anisotropy_of,
+    box_faces,
+    log_sum,
+    metric_anisotropy,
+    metric_of,
+    metric_transform,
+)
 from .jump_fit import fit as fit_jumps
+from .jump_fit import gathered_solver
 from .positive import DIRICHLET, FLUX, BoxBoundary
 
 DEFAULT_SAMPLES = 8
@@ -70,9 +85,6 @@ it is split where the jump lies (bisection) instead of integrated by the trapezo
 
 BISECTIONS = 30
 """Bisection steps that locate a jump inside an interval (to 2^-30 of its length)."""
-
-BOX_TOLERANCE = 1e-9
-"""A particle within this fraction of the box's extent of a box face lies on it."""
 
 PATCH_TOLERANCE = 1e-6
 """A face centroid within this fraction of the box's extent of a box face lies on it (the 3D
@@ -103,129 +115,149 @@ points, and the joggle's slivers)."""
 ONE_SIDED = 1e-3
 """Weight, in the flux fit of a particle, of the faces whose path leaves its material."""
 
-SYMMETRIC_WITH_VOLUMES = True
-"""diag(V) L is symmetric (V: the scheme's volumes): :func:`anisph.solve` lets the AMG solver run
-CG on the system reduced to the unknowns."""
-
-
-KERNEL_PAIRS = False
-"""The scheme's pairs are the Delaunay edges: :func:`anisph.solve` skips the kernel's pair search
-when nothing else needs it."""
-
-DEFAULT_FLUX = "pairs"
-"""The flux of :func:`anisph.solve` with this scheme: from the face fluxes (:func:`_flux_operator`),
-not -M <grad p> fitted across jumps; away from jumps (``info["smooth"]``) -M <grad p> with the
-quadratic fit, second order (:func:`anisph.system.flux.blended_flux_operator`)."""
-
-DEFAULT_NEUMANN_ROWS = "conservative"
-"""The Neumann rows of :func:`anisph.solve` with this scheme: the half-cell's flux balance."""
-
-BOUNDARY_POINTS = True
-"""The driver passes the problem's boundary (``boundary=``, a BoxBoundary) to :func:`assemble`:
-the box patches of the cells take the Dirichlet data at their feet or the prescribed flux."""
-
-OWN_PAIR_FLUX = True
-"""The pair flux is the scheme's own fit of its face fluxes (``info["pair_flux"]``), not read from
-the matrix: boundary points may move part of the rows into the data with ``flux="pairs"``."""
-
 _CHUNK = 1 << 20
 
 
-@dataclass(frozen=True, eq=False)
-class Frame:
-    """What the cells of a part of a cloud take from the whole cloud, so that the cells of the
-    part's inner particles are those of the whole (:mod:`anisph.parallel` builds each rank's rows
-    on its particles and their ghosts).
+@dataclass(frozen=True)
+class VoronoiOptions:
+    """The options of voronoi.
 
     Attributes
     ----------
-    metric : (d, d) S of the whole cloud (:func:`metric_of` its log-Euclidean mean tensor)
-    anisotropy : cond(Mbar) of the whole cloud (:func:`anisotropy_of`): how far the clipping
-        mirrors
-    lower, upper : (d,) the whole cloud's bounding box, the box the cells are clipped to
-    lattice : whether the whole cloud's cells are the boxes of a tensor grid (no triangulation,
-        :func:`lattice_cells`)
-    ids, owned : the part's particles' global numbers and those whose rows it owns (the jump
-        fit's equations, :func:`anisph.operators.jump_fit.fit`); None: all, numbered in order
-    fit_solver : solves the jump fit's least-change problem of the whole cloud from the parts'
-        pieces (None: :func:`anisph.operators.jump_fit.solve_fit` on this part's)
+    samples : intervals of the series integral along a pair (a mobility that is a function;
+        default DEFAULT_SAMPLES)
+    jump_fit : where the mobility is a function of position and a pair's series integral located
+        a jump, fit the transmissibilities near the jumps so that the rows are exact for
+        pressures linear on each side of a planar jump (:mod:`anisph.operators.jump_fit`; the
+        numbers in the diagnostics' ``voronoi.jump_fit``). False: the series transmissibilities
+        (first order where a jump cuts a cell obliquely).
+    frame : the metric and box of the whole cloud when the geometry holds a part of it
+        (:class:`~anisph.operators.frame.Frame`, set by :meth:`Voronoi.for_part`; None: this
+        cloud's own)
     """
 
-    metric: NDArray[np.float64]
-    anisotropy: float
-    lower: NDArray[np.float64]
-    upper: NDArray[np.float64]
-    lattice: bool
-    ids: NDArray[np.int64] | None = None
-    owned: NDArray[np.bool_] | None = None
-    fit_solver: FitSolver | None = None
+    samples: int = DEFAULT_SAMPLES
+    jump_fit: bool = True
+    frame: Frame | None = None
+
+    def __post_init__(self) -> None:
+        samples = self.samples
+        if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
+            raise ValueError(f"samples must be a positive integer, got {samples!r}")
+        check_bool("jump_fit", self.jump_fit)
+        if self.frame is not None and not isinstance(self.frame, Frame):
+            raise TypeError(f"frame must be a Frame, got {type(self.frame).__name__}")
 
 
-def assemble(
+class Voronoi(Scheme):
+    """Voronoi two-point operator: (L p)_I = sum_J T_IJ (p_J - p_I) / V~_I,
+    T_IJ = A_IJ k_IJ / |y_IJ| (module docstring); options :class:`VoronoiOptions`.
+
+    Only the geometry's cloud is used (the pairs are the cells' neighbours, not the kernel's). A
+    mobility that is a function of position gives the series mean along each pair;
+    per-particle values the harmonic mean of the two ends. The :class:`Assembly` carries the
+    cells' volumes, each boundary particle's area on the box, the particle-flux operator (the
+    least-squares fit of the face fluxes, one-sided next to jumps; away from jumps, ``smooth``,
+    -M <grad p> with the quadratic fit takes over on scattered cells) and, with ``boundary``,
+    the data terms of the box patches.
+
+    ``boundary`` (the conditions on the box faces, :func:`anisph.system.box.box_boundary`): a
+    box patch of the cell of particle I (off that face) takes the condition of the nearest
+    boundary particle on the same face: DIRICHLET, the flux T (p_I - p_D(r_f)) to the foot
+    y_f = y_I + delta n (delta the height of I above the face in y, n its outward unit normal
+    in y, r_f = S^-1 y_f; the nearest point of the face where a non-diagonal S puts it off the
+    face next to an edge): -T / V_I on the diagonal and T p_D(r_f) / V_I in ``boundary_rhs``;
+    FLUX, the prescribed outflow q A (q the face's Neumann data fitted linearly along it at the
+    patch's centroid, A = |S n| A~ the patch's area in r): -q A / V_I in ``boundary_rhs``.
+    Either way the patch's outflow is reported at that boundary particle (its row's data term in
+    ``boundary_rhs``, and for DIRICHLET the column T / V_B at I in its row), so the outflows of
+    :attr:`anisph.Solution.outflow` still sum to the sources. Without ``boundary``, and on parts
+    of the faces known by values only (condition 0), a patch is a two-point flux to the nearest
+    boundary particle, whose value or balance then applies (first order: the particle lies off
+    the patch along the face).
+
+    Diagnostics ``voronoi``: the metric S, the numbers of faces, box patches and mirror images,
+    ``cells`` ("lattice" or "delaunay"), the smallest face area relative to the mean (negative
+    dual areas are round-off, dropped), the ratio of the cells' volumes to the cloud's (min,
+    max), the anisotropy defect max_I (cond(S M_I S) - 1), whether the series means were
+    integrated or harmonic, and the jump fit's numbers.
+    """
+
+    name = "voronoi"
+    Options = VoronoiOptions
+    # Pair fluxes from the face fluxes, not -M <grad p> fitted across jumps; the Neumann rows
+    # the half-cell's flux balance.
+    capabilities = Capabilities(
+        default_flux="pairs",
+        default_neumann_rows="conservative",
+        boundary_points=True,
+        own_pair_flux=True,
+        kernel_pairs=False,
+        symmetric_with_volumes=True,
+    )
+
+    def assemble(
+        self,
+        geometry: Geometry,
+        mobility: TensorField,
+        options: VoronoiOptions,
+        *,
+        boundary: BoxBoundary | None = None,
+        progress: Reporter | None = None,
+    ) -> Assembly:
+        return _cells(geometry, mobility, options, boundary, progress)
+
+    def reach(self, options: VoronoiOptions, reach: Reach) -> float:
+        """The points that decide a cell: empty circles of the triangulation span a few spacings
+        in the frame of the metric, :data:`REACH` sqrt(cond(Mbar)) dx in r (the cells of a
+        strongly anisotropic medium are long), plus 2h when the flux blends in the kernel's
+        fit."""
+        width = REACH * math.sqrt(reach.anisotropy)
+        return max(width + (reach.pairs if reach.flux == "pairs" else 0.0), reach.pairs)
+
+    def for_part(self, options: VoronoiOptions, part: Part) -> VoronoiOptions:
+        """The whole cloud's frame (metric, anisotropy, box; whether its cells are a lattice's:
+        then so is every part's, the parts overlapping by the halo), the part's particle numbers
+        and owned rows, and the jump fit solved on the gathered pieces of every part."""
+        owned = part.tensors[part.owned]
+        d = part.points.shape[1]
+        total = log_sum(owned) if len(owned) else np.zeros((d, d))
+        mean = np.asarray(part.reduce(np.ascontiguousarray(total), "sum")) / part.n
+        metric = metric_of(mean)
+        own_points = part.points[part.owned]
+        big = np.full(d, np.inf)
+        lower = np.asarray(part.reduce(own_points.min(axis=0) if len(own_points) else big, "min"))
+        upper = np.asarray(part.reduce(own_points.max(axis=0) if len(own_points) else -big, "max"))
+        lattice = bool(part.reduce(lattice_cells(part.points, metric, lower, upper), "and"))
+        frame = Frame(
+            metric=metric,
+            anisotropy=anisotropy_of(mean),
+            lower=lower,
+            upper=upper,
+            lattice=lattice,
+            ids=np.asarray(part.ids, dtype=np.int64),
+            owned=part.owned,
+            fit_solver=gathered_solver(part.allgather, part.rank),
+        )
+        return dataclasses.replace(options, frame=frame)
+
+
+SCHEME = Voronoi()
+
+REACH = 2.0 * MIRROR_LAYERS
+"""Ghost layer of voronoi in units of sqrt(cond(Mbar)) dx: twice the layer its clipping mirrors,
+in spacings."""
+
+
+def _cells(
     geometry: Geometry,
     mobility: TensorField,
-    info: dict[str, Any] | None = None,
-    progress: Reporter | None = None,
-    samples: int = DEFAULT_SAMPLES,
-    frame: Frame | None = None,
-    boundary: BoxBoundary | None = None,
-    jump_fit: bool = True,
-) -> sp.csr_matrix:
-    """Voronoi two-point operator: (L p)_I = sum_J T_IJ (p_J - p_I) / V~_I,
-    T_IJ = A_IJ k_IJ / |y_IJ| (module docstring).
-
-    Parameters
-    ----------
-    geometry : Geometry
-        Only its cloud is used (the pairs are the cells' neighbours, not the kernel's).
-    mobility : TensorField
-        A function of position gives the series mean along each pair; per-particle values the
-        harmonic mean of the two ends.
-    info : dict, optional
-        Filled with ``scheme``, ``nnz``, ``volumes`` (the cells', (N,)), ``boundary_area`` (each
-        boundary particle's cell on the box, (N,)), ``pair_flux`` (the flux operator, (N d, N))
-        and ``voronoi``: the metric S, the numbers of faces, box patches and
-        mirror images, ``cells`` ("lattice" or "delaunay"), the smallest face area relative to
-        the mean (negative dual areas are round-off, dropped), the ratio of the cells' volumes to
-        the cloud's (min, max), the anisotropy defect max_I (cond(S M_I S) - 1) and whether the
-        series means were integrated or harmonic.
-    progress : Reporter, optional
-    samples : int
-        Intervals of the series integral along a pair (a mobility that is a function).
-    frame : Frame, optional
-        The metric and box of the whole cloud when ``geometry`` holds a part of it (None: this
-        cloud's own).
-    boundary : BoxBoundary, optional
-        The conditions on the box faces (:func:`anisph.system.box.box_boundary`). A box patch of
-        the cell of particle I (off that face) takes the condition of the nearest boundary
-        particle on the same face: DIRICHLET, the flux T (p_I - p_D(r_f)) to the foot
-        y_f = y_I + delta n (delta the height of I above the face in y, n its outward unit normal
-        in y, r_f = S^-1 y_f; the nearest point of the face where a non-diagonal S puts it off
-        the face next to an edge): -T / V_I on the diagonal and T p_D(r_f) / V_I in
-        ``info["boundary_rhs"]``; FLUX, the prescribed outflow q A (q the face's Neumann data
-        fitted linearly along it at the patch's centroid, A = |S n| A~ the patch's area in r):
-        -q A / V_I in ``info["boundary_rhs"]``.
-        Either way the patch's outflow is reported at that boundary particle (its row's data
-        term in ``boundary_rhs``, and for DIRICHLET the column T / V_B at I in its row), so the
-        outflows of :attr:`anisph.Solution.outflow` still sum to the sources. Without
-        ``boundary``, and on parts of the faces known by values only (condition 0), a patch is a
-        two-point flux to the nearest boundary particle, whose value or balance then applies
-        (first order: the particle lies off the patch along the face).
-    jump_fit : bool
-        Where the mobility is a function of position and a pair's series integral located a jump:
-        fit the transmissibilities near the jumps so that the rows are exact for pressures
-        linear on each side of a planar jump (:mod:`anisph.operators.jump_fit`; the numbers in
-        ``info["voronoi"]["jump_fit"]``). False: the series transmissibilities (first order
-        where a jump cuts a cell obliquely).
-
-    Returns
-    -------
-    scipy.sparse.csr_matrix, (N, N)
-    """
-    if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
-        raise ValueError(f"samples must be a positive integer, got {samples!r}")
-    if not isinstance(jump_fit, (bool, np.bool_)):
-        raise TypeError(f"jump_fit must be True or False, got {jump_fit!r}")
+    options: VoronoiOptions,
+    boundary: BoxBoundary | None,
+    progress: Reporter | None,
+) -> Assembly:
+    """The operator of :class:`Voronoi` (its docstring)."""
+    samples, frame, jump_fit = options.samples, options.frame, options.jump_fit
     cloud = geometry.cloud
     pts = cloud.points
     n, d = pts.shape
@@ -235,10 +267,6 @@ def assemble(
         if boundary.points.shape[1] != d:
             raise ValueError(
                 f"boundary: its points are {boundary.points.shape[1]}D, the cloud {d}D"
-            )
-        if info is None:
-            raise ValueError(
-                "boundary: the rows' data terms come back in info['boundary_rhs']; pass info="
             )
     if d not in (2, 3):
         raise ValueError(
@@ -406,41 +434,34 @@ def assemble(
     )
     matrix.sum_duplicates()
     matrix.sort_indices()
-    if info is not None:
-        if boundary is not None:
-            info["boundary_rhs"] = data
-        ratio = vol / cloud.volumes
-        smooth = None if method == "lattice" else _uncut(a, b, same_a, same_b, n_faces, n)
-        pair_flux = _flux_operator(
-            a[pair],
-            b[pair],
-            t[pair],
-            area[pair],
-            direction[pair],
-            same_a[pair],
-            same_b[pair],
-            metric,
-            n,
-        )
-        if fitted is not None and fitted.flux is not None:
-            # The fitted faces' fluxes are exact only in their sums over each cell: the
-            # particle flux is the gradient that the effective displacements give.
-            keep = np.repeat(~fitted.fitted, d).astype(np.float64)
-            pair_flux = (sp.diags(keep) @ pair_flux + fitted.flux).tocsr()
-            if smooth is not None:
-                smooth = smooth & ~fitted.fitted
-        info.update(
-            scheme="voronoi",
-            nnz=matrix.nnz,
-            volumes=vol,
-            boundary_area=_boundary_areas(a, b, area, direction, n_faces, metric, cloud),
-            # On a lattice the face fluxes are second order already (symmetric cells); on
-            # scattered cells only first: there the quadratic fit takes over away from jumps.
-            smooth=smooth,
-            # A patch with a boundary point has a datum in its flux, not a column: the fit of
-            # its cell leaves it out (still exact for a constant flux).
-            pair_flux=pair_flux,
-            voronoi={
+    ratio = vol / cloud.volumes
+    smooth = None if method == "lattice" else _uncut(a, b, same_a, same_b, n_faces, n)
+    pair_flux = _flux_operator(
+        a[pair],
+        b[pair],
+        t[pair],
+        area[pair],
+        direction[pair],
+        same_a[pair],
+        same_b[pair],
+        metric,
+        n,
+    )
+    if fitted is not None and fitted.flux is not None:
+        # The fitted faces' fluxes are exact only in their sums over each cell: the
+        # particle flux is the gradient that the effective displacements give.
+        keep = np.repeat(~fitted.fitted, d).astype(np.float64)
+        pair_flux = (sp.diags(keep) @ pair_flux + fitted.flux).tocsr()
+        if smooth is not None:
+            smooth = smooth & ~fitted.fitted
+    # On a lattice the face fluxes are second order already (symmetric cells); on scattered
+    # cells only first: there the quadratic fit takes over away from jumps (``smooth``). A patch
+    # with a boundary point has a datum in its flux, not a column: the fit of its cell leaves it
+    # out (still exact for a constant flux).
+    return Assembly(
+        matrix,
+        {
+            "voronoi": {
                 "metric": metric.tolist(),
                 "faces": int(n_faces),
                 "patches": int(len(owner)),
@@ -452,9 +473,14 @@ def assemble(
                 "anisotropy_defect": anisotropy_defect(tensors, metric),
                 "series": "integrated" if mobility.is_function else "harmonic",
                 "jump_fit": None if fitted is None else fitted.report,
-            },
-        )
-    return matrix
+            }
+        },
+        volumes=vol,
+        boundary_rhs=None if boundary is None else data,
+        pair_flux=pair_flux,
+        boundary_area=_boundary_areas(a, b, area, direction, n_faces, metric, cloud),
+        smooth=smooth,
+    )
 
 
 def _flux_operator(
@@ -504,75 +530,6 @@ def _flux_operator(
     coeff = np.einsum("ab,pbc,pc->pa", back, inv_gram[owner], normal) * (weight * tt)[:, None]
     # F_f = T_f (p_I - p_J): the coefficient of p_J - p_I is -coeff.
     return listed_gradient_matrix(owner, other, -coeff, n)
-
-
-def log_sum(tensors: NDArray[np.float64]) -> NDArray[np.float64]:
-    """sum_I log M_I, (d, d) (matrix logarithms, from the eigendecompositions): the log-Euclidean
-    mean of a cloud in parts is the sum of their sums over the number of particles."""
-    w, v = np.linalg.eigh(tensors)
-    return np.einsum("nab,nb,ncb->ac", v, np.log(w), v)
-
-
-def _log_mean(tensors: NDArray[np.float64]) -> NDArray[np.float64]:
-    return log_sum(tensors) / len(tensors)
-
-
-def anisotropy_defect(tensors: NDArray[np.float64], metric: NDArray[np.float64]) -> float:
-    """max_I cond(S M_I S) - 1: zero where every M_I is a multiple of the mean tensor (the faces
-    are then M-orthogonal)."""
-    eig = np.linalg.eigvalsh(np.einsum("ab,nbc,cd->nad", metric, tensors, metric))
-    return float(np.max(eig[:, -1] / eig[:, 0]) - 1.0)
-
-
-def metric_anisotropy(tensors: NDArray[np.float64]) -> float:
-    """Condition number of the log-Euclidean mean tensor Mbar (the stretch of the metric,
-    squared)."""
-    return anisotropy_of(_log_mean(tensors))
-
-
-def anisotropy_of(log_mean: NDArray[np.float64]) -> float:
-    """cond(Mbar) = exp(lambda_max - lambda_min) of log Mbar = ``log_mean`` (d, d)."""
-    lw = np.linalg.eigvalsh(log_mean)
-    return float(np.exp(lw[-1] - lw[0]))
-
-
-def metric_transform(tensors: NDArray[np.float64]) -> NDArray[np.float64]:
-    """S = Mbar^(-1/2), Mbar = exp(mean_I log M_I) (log-Euclidean mean), normalised to det S = 1
-    times a power of the mean scale so that S is dimensionless up to a scalar.
-
-    Parameters
-    ----------
-    tensors : (N, d, d) SPD tensors
-
-    Returns
-    -------
-    (d, d) symmetric positive definite S with S Mbar S = c I.
-    """
-    return metric_of(_log_mean(tensors))
-
-
-def metric_of(log_mean: NDArray[np.float64]) -> NDArray[np.float64]:
-    """S = Mbar^(-1/2) with det S = 1 from log Mbar = ``log_mean`` (d, d), as
-    :func:`metric_transform`."""
-    lw, lv = np.linalg.eigh(log_mean)
-    # Only the shape of Mbar matters (a scalar factor scales every T_IJ and V~_I alike): the
-    # metric keeps det S = 1, so y is a volume-preserving stretch of r.
-    lw = lw - lw.mean()
-    return (lv * np.exp(-0.5 * lw)) @ lv.T
-
-
-def box_faces(
-    pts: NDArray[np.float64],
-    lower: NDArray[np.float64] | None = None,
-    upper: NDArray[np.float64] | None = None,
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_]]:
-    """The bounding box (lo, hi) of the points (or the box ``lower``, ``upper``: the whole
-    cloud's, for a part of it) and which points lie on its low and high face of each axis, (N, d)
-    masks (within BOX_TOLERANCE of the extent)."""
-    lo = pts.min(axis=0) if lower is None else np.asarray(lower, dtype=np.float64)
-    hi = pts.max(axis=0) if upper is None else np.asarray(upper, dtype=np.float64)
-    tol = BOX_TOLERANCE * float(np.max(hi - lo))
-    return lo, hi, np.abs(pts - lo) <= tol, np.abs(pts - hi) <= tol
 
 
 def _check_box(
@@ -905,16 +862,6 @@ def _mirror_images(
     return np.vstack(out), np.concatenate(sources), np.concatenate(faces)
 
 
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-
-
-def _splitmix(z: NDArray[np.uint64]) -> NDArray[np.uint64]:
-    z = z + _GOLDEN
-    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    return z ^ (z >> np.uint64(31))
-
-
 def _joggle(
     pts: NDArray[np.float64], sources: NDArray[np.int64], faces: NDArray[np.int64]
 ) -> NDArray[np.float64]:
@@ -926,12 +873,12 @@ def _joggle(
     bits = np.ascontiguousarray(pts).view(np.uint64)
     key = np.zeros(n, dtype=np.uint64)
     for a in range(d):
-        key = _splitmix(key ^ bits[:, a])
-    keys = np.concatenate([key, _splitmix(key[sources] ^ faces.astype(np.uint64))])
+        key = splitmix64(key ^ bits[:, a])
+    keys = np.concatenate([key, splitmix64(key[sources] ^ faces.astype(np.uint64))])
     out = np.empty((len(keys), d))
     with np.errstate(over="ignore"):
         for a in range(d):
-            word = _splitmix(keys + np.uint64(a + 1) * _GOLDEN) >> np.uint64(11)
+            word = splitmix64(keys + np.uint64(a + 1) * GOLDEN_GAMMA) >> np.uint64(11)
             out[:, a] = word * 2.0**-53
     return (2.0 * out - 1.0) * np.sqrt(3.0)
 

@@ -1,27 +1,42 @@
 """A TOML case file's problem on ranks that each build only their part of the cloud.
 
-:func:`load_case` reads the same files as :func:`anisph.load_case` (the same keys, values and
-messages: the tables are read by its own readers) and builds the [cloud] part by part
-(:mod:`anisph.parallel.inputs`): generators (lattice, jitter, smooth_map), point files (CSV and
-NPZ by row ranges), FVCA5 meshes and VTK files (read whole: they are small), reservoir grids
-(every rank reads the grid's cells, 8 to 72 bytes each, and builds the particles of its block of
-cells). The data of [mobility], [source], [boundary] and [exact] are evaluated on each rank's
-particles and ghosts (:class:`~anisph.parallel.problem.OnCloud`); the checks that concern the
-whole cloud (a condition that selects no particle, a side without face particles) are made over
-all ranks.
+:func:`load_case` reads the same files as :func:`anisph.cases.casefile.loader.load_case` (the
+same keys, values and messages: the tables are read by the readers of :mod:`anisph.cases.casefile`)
+and builds the [cloud] part by part (:mod:`anisph.parallel.inputs`): generators (lattice, jitter,
+smooth_map), point files (CSV and NPZ by row ranges), FVCA5 meshes and VTK files (read whole: they
+are small), reservoir grids (every rank reads the grid's cells, 8 to 72 bytes each, and builds the
+particles of its block of cells). The data of [mobility], [source], [boundary] and [exact] are
+evaluated on each rank's particles and ghosts (:class:`~anisph.parallel.problem.OnCloud`); the
+checks that concern the whole cloud (a condition that selects no particle, a side without face
+particles) are made over all ranks.
 """
 
 from __future__ import annotations
 
 import os
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..cases import casefile as serial
+from ..cases.casefile.clouds import GENERATORS, grid_cloud
+from ..cases.casefile.exact import exact_solution
+from ..cases.casefile.mobility import field_tensor, mobility_from_table
+from ..cases.casefile.options import solve_options
+from ..cases.casefile.schema import (
+    BOUNDARY,
+    CLOUD,
+    CLOUD_SOURCES,
+    MOBILITY,
+    SCHEME,
+    SOLVER,
+    SOURCE,
+    TOP,
+    Reader,
+    read_toml,
+)
+from ..cases.casefile.values import data_value, expression, top_case
 from ..core.cloud import ParticleCloud
 from ..io.fvca5 import BOUNDARY_VOLUMES, read_fvca5
 from ..io.grids import SIDES, side_mask
@@ -34,7 +49,7 @@ from .problem import DistributedProblem, OnCloud, Part
 @dataclass(frozen=True)
 class DistributedCase:
     """A case file loaded on the ranks of ``problem.comm``: the fields of
-    :class:`anisph.cases.casefile.CaseFile`, the problem a
+    :class:`anisph.cases.casefile.loader.CaseFile`, the problem a
     :class:`~anisph.parallel.problem.DistributedProblem`."""
 
     path: Path
@@ -50,23 +65,16 @@ class DistributedCase:
 def load_case(path: str | os.PathLike[str], comm: Any) -> DistributedCase:
     """Read a case file on every rank of ``comm`` and build its problem in parts (collective)."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such case file")
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: invalid TOML: {exc}") from None
-    except UnicodeDecodeError:
-        raise ValueError(f"{path}: not a UTF-8 text file") from None
-    r = serial._Reader(path)
-    r.keys(doc, serial._TOP, "the top level")
+    doc = read_toml(path)
+    r = Reader(path)
+    r.keys(doc, TOP, "the top level")
     name = r.string(doc, "name", "") or path.stem
     description = r.string(doc, "description", "") or ""
-    case = serial._top_case(r, doc)
-    scheme = r.table(doc, "scheme", serial._SCHEME) or {}
-    solver = r.table(doc, "solver", serial._SOLVER) or {}
-    discretisation, solver_options = serial._solve_options(r, scheme, solver)
-    cloud_table = r.table(doc, "cloud", serial._CLOUD)
+    case = top_case(r, doc)
+    scheme = r.table(doc, "scheme", SCHEME) or {}
+    solver = r.table(doc, "solver", SOLVER) or {}
+    discretisation, solver_options = solve_options(r, scheme, solver)
+    cloud_table = r.table(doc, "cloud", CLOUD)
     if cloud_table is None:
         raise r.error("", "the [cloud] table is required")
     part, cloud_source, is_grid = _part(r, cloud_table, discretisation, comm)
@@ -74,14 +82,12 @@ def load_case(path: str | os.PathLike[str], comm: Any) -> DistributedCase:
     if case is not None and case.dim != part.dim:
         raise r.error("[case] name", f"case {case.name!r} is {case.dim}D, the cloud is {part.dim}D")
 
-    mobility_table = r.table(doc, "mobility", serial._MOBILITY)
+    mobility_table = r.table(doc, "mobility", MOBILITY)
     if mobility_table is not None:
         table = mobility_table
-        mobility: Any = OnCloud(lambda cloud: serial._mobility(r, table, cloud))
+        mobility: Any = OnCloud(lambda cloud: mobility_from_table(r, table, cloud))
     elif is_grid:
-        mobility = OnCloud(
-            lambda cloud: serial._field_tensor(r, "permeability", cloud, "[cloud] grid")
-        )
+        mobility = OnCloud(lambda cloud: field_tensor(r, "permeability", cloud, "[cloud] grid"))
     elif case is not None:
         mobility = case.mobility
     else:
@@ -89,17 +95,17 @@ def load_case(path: str | os.PathLike[str], comm: Any) -> DistributedCase:
             "", "the [mobility] table is required (or a [case] that supplies the mobility)"
         )
 
-    source_table = r.table(doc, "source", serial._SOURCE)
+    source_table = r.table(doc, "source", SOURCE)
     if source_table is not None:
         source = (
-            serial._field(r, source_table, "value", "[source]", sample, "source")
+            data_value(r, source_table, "value", "[source]", sample, "source")
             if "value" in source_table
             else 0.0
         )
     else:
         source = case.source if case is not None else 0.0
 
-    boundary_table = r.table(doc, "boundary", serial._BOUNDARY)
+    boundary_table = r.table(doc, "boundary", BOUNDARY)
     sides: tuple[str, ...] = ()
     if boundary_table is not None:
         if "dirichlet_sides" in boundary_table:
@@ -116,7 +122,7 @@ def load_case(path: str | os.PathLike[str], comm: Any) -> DistributedCase:
             "dirichlet_sides on a grid), or a [case]",
         )
 
-    exact_pressure, exact_flux = serial._exact(r, doc, case, sample)
+    exact_pressure, exact_flux = exact_solution(r, doc, case, sample)
     try:
         problem = DistributedProblem(
             part=part,
@@ -142,17 +148,19 @@ def load_case(path: str | os.PathLike[str], comm: Any) -> DistributedCase:
     )
 
 
-def _part(r: Any, table: dict[str, Any], disc: Discretisation, comm: Any) -> tuple[Part, str, bool]:
+def _part(
+    r: Reader, table: dict[str, Any], disc: Discretisation, comm: Any
+) -> tuple[Part, str, bool]:
     """The rank's part of the [cloud], its one-line description, whether it is a grid's."""
     where = "[cloud]"
-    given = [k for k in serial._CLOUD_SOURCES if k in table]
+    given = [k for k in CLOUD_SOURCES if k in table]
     if len(given) != 1:
         raise r.error(
             where,
             f"needs exactly one of generator, file, fvca5, grid; got {', '.join(given) or 'none'}",
         )
     source = given[0]
-    allowed = serial._CLOUD_SOURCES[source]
+    allowed = CLOUD_SOURCES[source]
     for key in table:
         if key not in allowed:
             raise r.error(
@@ -200,9 +208,9 @@ def _part(r: Any, table: dict[str, Any], disc: Discretisation, comm: Any) -> tup
     return part, text, source == "grid"
 
 
-def _generate(r: Any, table: dict[str, Any], comm: Any) -> tuple[Part, str]:
+def _generate(r: Reader, table: dict[str, Any], comm: Any) -> tuple[Part, str]:
     where = "[cloud]"
-    generator = r.string(table, "generator", where, serial.GENERATORS)
+    generator = r.string(table, "generator", where, GENERATORS)
     shape = r.numbers(table, "shape", where, integer=True)
     if shape is None:
         raise r.error(
@@ -231,27 +239,27 @@ def _generate(r: Any, table: dict[str, Any], comm: Any) -> tuple[Part, str]:
     return part, text
 
 
-def _grid(r: Any, table: dict[str, Any], comm: Any) -> tuple[Part, str]:
+def _grid(r: Reader, table: dict[str, Any], comm: Any) -> tuple[Part, str]:
     """[cloud] grid = "path" as the serial reader takes it, each rank building its block of cells
     (:func:`anisph.parallel.inputs.grid_part`)."""
-    part, text, _ = serial._grid_cloud(
+    part, text, _ = grid_cloud(
         r, table, make=lambda grid, **options: grid_part(comm, grid, **options)
     )
     return part, text
 
 
-def _boundary(r: Any, table: dict[str, Any], sample: ParticleCloud) -> dict[str, Any]:
+def _boundary(r: Reader, table: dict[str, Any], sample: ParticleCloud) -> dict[str, Any]:
     """[boundary] with dirichlet / neumann data and conditions: the conditions become masks on
     each rank's cloud, checked over all ranks for selecting some boundary particle."""
     out: dict[str, Any] = {}
     for key in ("dirichlet", "neumann"):
         if key in table:
-            out[key] = serial._field(r, table, key, "[boundary]", sample, key)
+            out[key] = data_value(r, table, key, "[boundary]", sample, key)
     for key in ("dirichlet_on", "neumann_on"):
         text = r.string(table, key, "[boundary]")
         if text is None:
             continue
-        expr = serial._expression(r, text, f"[boundary] {key}", sample, condition=True)
+        expr = expression(r, text, f"[boundary] {key}", sample, condition=True)
 
         def mask(cloud: ParticleCloud, expr: Any = expr, key: str = key) -> Any:
             try:
@@ -268,7 +276,7 @@ def _boundary(r: Any, table: dict[str, Any], sample: ParticleCloud) -> dict[str,
     return out
 
 
-def _side_boundary(r: Any, table: dict[str, Any], part: Part, comm: Any) -> dict[str, Any]:
+def _side_boundary(r: Reader, table: dict[str, Any], part: Part, comm: Any) -> dict[str, Any]:
     """[boundary] dirichlet_sides on a grid's cloud, as :func:`anisph.io.grids.side_conditions`
     sets them, each side checked over all ranks for face particles."""
     MPI = mpi()
@@ -331,7 +339,7 @@ def _side_boundary(r: Any, table: dict[str, Any], part: Part, comm: Any) -> dict
     if comm.allreduce(rest, op=MPI.LOR):
         result["neumann_on"] = OnCloud(lambda cloud: cloud.boundary & ~dirichlet_mask(cloud))
         result["neumann"] = (
-            serial._field(r, table, "neumann", "[boundary]", sample, "neumann")
+            data_value(r, table, "neumann", "[boundary]", sample, "neumann")
             if "neumann" in table
             else 0.0
         )
@@ -342,7 +350,7 @@ def _side_boundary(r: Any, table: dict[str, Any], part: Part, comm: Any) -> dict
     return result
 
 
-def _case_boundary(r: Any, case: Any, sample: ParticleCloud, comm: Any) -> dict[str, Any]:
+def _case_boundary(r: Reader, case: Any, sample: ParticleCloud, comm: Any) -> dict[str, Any]:
     """The [case]'s boundary data: numbers and callables as they are, masks and values per
     particle evaluated on each rank's cloud (a case whose data need the whole cloud, such as
     wells that must hold a particle, fails on ranks without one: named in the message)."""

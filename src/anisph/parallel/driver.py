@@ -8,8 +8,9 @@ Steps (every one collective over the communicator):
    (its particles in the order of their input index);
 2. what the whole problem decides, from all ranks' particles: Shepard volumes where the cloud has
    none (on each rank, with a 2h halo), the scheme where it is "auto" (the statistics of
-   :class:`anisph.operators.auto.Medium` reduced over the ranks), voronoi's metric, box and kind
-   of cells (:class:`anisph.operators.voronoi.Frame`);
+   :class:`anisph.operators.auto.Medium` reduced over the ranks), and what the scheme takes from
+   the whole cloud (:meth:`anisph.operators.base.Scheme.for_part`: voronoi's metric, box and kind
+   of cells);
 3. the ghosts: every particle within the rows' reach (:mod:`anisph.parallel.reach`);
 4. each rank builds the serial scheme, Neumann rows and boundary rows on its particles and ghosts
    (:class:`~anisph.parallel.problem.LocalProblem`) as :func:`anisph.solve` does, keeps its own
@@ -34,7 +35,6 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from ..core.cloud import DEFAULT_ETA, ParticleCloud
 from ..core.exceptions import AnisphWarning
@@ -42,9 +42,11 @@ from ..core.kernels import Kernel
 from ..core.neighbours import Pairs
 from ..core.progress import Reporter, reporter
 from ..core.sph import Geometry
-from ..operators import AUTO, mfdm, scheme_module, voronoi
-from ..operators.auto import JUMP_RATIO, Medium, coupling, decide
-from ..operators.jump_fit import FitProblem, FitSolver, solve_fit
+from ..operators import AUTO, get_scheme
+from ..operators.auto import Medium, decide
+from ..operators.base import Part as SchemePart
+from ..operators.frame import anisotropy_of, log_sum
+from ..operators.positive import DEFAULT_MAX_RADIUS, default_max_radius
 from ..system.assembled import Assembled, assemble_system, kernel_pairs_needed
 from ..system.driver import resolve_options
 from ..system.flux import flux_values
@@ -241,29 +243,25 @@ def solve(
         with warnings.catch_warnings():
             if rank:
                 warnings.simplefilter("ignore", AnisphWarning)
-            name, reason = decide(_medium(ranks, distributed, part))
+            reference = _reference(ranks, distributed, part)[0]
+            medium = Medium.of_part(_part(ranks, distributed, part), reference.boundary)
+            name, reason = decide(medium)
         disc = dataclasses.replace(disc, scheme=name)
         chosen = {"scheme": name, "reason": reason}
         say(f"scheme auto: {name} ({reason})")
-    frame = _frame(ranks, distributed, part) if disc.scheme == "voronoi" else None
+    scheme = get_scheme(disc.scheme)
     any_neumann = _any(comm, distributed.masks(ranks.cloud(part), ranks.local)[1])
-    positive = disc.scheme == "mfdm" or (any_neumann and disc.rows == "positive")
+    positive = scheme.capabilities.positive_stencils or (any_neumann and disc.rows == "positive")
     width = scheme_reach(
+        scheme,
         disc,
         d,
         any_neumann,
-        1.0 if frame is None else frame.anisotropy,
-        _positive_radius(ranks, distributed, part) if positive else mfdm.DEFAULT_MAX_RADIUS,
+        _anisotropy(_part(ranks, distributed, part)),
+        _positive_radius(ranks, distributed, part) if positive else DEFAULT_MAX_RADIUS,
     )
     ranks.grow(physical(width))
-    if frame is not None:
-        frame = _with_lattice(ranks, part, frame)
-        frame = dataclasses.replace(
-            frame,
-            ids=np.asarray(ranks.local["index"], dtype=np.int64),
-            owned=ranks.is_owned,
-            fit_solver=_gathered_fit(comm),
-        )
+    options = scheme.for_part(disc.scheme_options, _part(ranks, distributed, part))
     timings["halo"] = time.perf_counter() - t0
     n_ghosts = ranks.n_local - ranks.n_owned
     say(
@@ -279,9 +277,10 @@ def solve(
     box = _box(comm, own_points)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", AnisphWarning)
-        geometry, pairs, built = _assemble(local, disc, frame, box, any_neumann, say)
+        geometry, pairs, built = _assemble(local, disc, options, box, any_neumann, say)
     _warn_once(comm, caught)
-    _global_indices(comm, built.info, ranks.local["index"], ranks.is_owned)
+    paths = INDEX_LISTS + scheme.capabilities.index_lists
+    _global_indices(comm, built.info, paths, ranks.local["index"], ranks.is_owned)
     timings["assembly"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -387,7 +386,7 @@ def solve(
         ),
         "nnz": nnz,
         "matrix_free": False,
-        "flux_method": disc.flux,
+        "flux_method": disc.flux_method,
         "gradient": geometry.gradient_method,
         "ranks": comm.Get_size(),
         "halo_width": width,
@@ -434,16 +433,21 @@ def _warn_once(comm: Any, caught: list[warnings.WarningMessage]) -> None:
             warnings.warn(f"{message}{where}", category, stacklevel=3)
 
 
-INDEX_LISTS = (("neumann_fallback",), ("mfdm", "fallback"), ("mfdm", "third_moment_dropped"))
-"""Lists of particle indices in a scheme's info: renumbered to the input's rows (owned only)."""
+INDEX_LISTS = (("neumann_fallback",),)
+"""Lists of particle indices in the Neumann rows' diagnostics (the scheme's own are its
+``capabilities.index_lists``): renumbered to the input's rows (owned only)."""
 
 
 def _global_indices(
-    comm: Any, info: dict[str, Any], index: NDArray[np.int64], owned: NDArray[np.bool_]
+    comm: Any,
+    info: dict[str, Any],
+    paths: tuple[tuple[str, ...], ...],
+    index: NDArray[np.int64],
+    owned: NDArray[np.bool_],
 ) -> None:
-    """Replace the scheme info's lists of local particle indices by the whole problem's lists of
-    input rows (the owned particles' of every rank)."""
-    for path in INDEX_LISTS:
+    """Replace the lists of local particle indices at ``paths`` of ``info`` by the whole
+    problem's lists of input rows (the owned particles' of every rank)."""
+    for path in paths:
         holder = info
         for key in path[:-1]:
             holder = holder.get(key) if isinstance(holder, dict) else None
@@ -496,142 +500,78 @@ def _box(comm: Any, points: NDArray[np.float64]) -> tuple[NDArray[np.float64], N
     return low, high
 
 
-def _log_mean(comm: Any, tensors: NDArray[np.float64], n_global: int) -> NDArray[np.float64]:
-    MPI = mpi()
-    d = tensors.shape[1]
-    total = voronoi.log_sum(tensors) if len(tensors) else np.zeros((d, d))
-    total = np.ascontiguousarray(total)
-    comm.Allreduce(MPI.IN_PLACE, total, op=MPI.SUM)
-    return total / n_global
-
-
 def _positive_radius(ranks: _Ranks, distributed: DistributedProblem, part: Part) -> float:
     """The largest default candidate radius of positive stencils (in dx) over the whole medium:
-    :func:`anisph.operators.mfdm.default_max_radius` on every rank's own particles, maximised."""
+    :func:`anisph.operators.positive.default_max_radius` on every rank's own particles,
+    maximised."""
     MPI = mpi()
     cloud, mobility = _reference(ranks, distributed, part)
     own = ranks.owned_rows
     if not len(own):
         return float(ranks.comm.allreduce(0.0, op=MPI.MAX))
-    local = float(mfdm.default_max_radius(mobility.evaluate(cloud.points)[own]).max())
+    local = float(default_max_radius(mobility.evaluate(cloud.points)[own]).max())
     return float(ranks.comm.allreduce(local, op=MPI.MAX))
-
-
-def _medium(ranks: _Ranks, distributed: DistributedProblem, part: Part) -> Medium:
-    """:meth:`Medium.of` of the whole problem, from the ranks' own particles (the jump test's
-    nearest neighbours among their particles and ghosts)."""
-    MPI = mpi()
-    comm = ranks.comm
-    cloud, mobility = _reference(ranks, distributed, part)
-    tensors = mobility.evaluate(cloud.points)
-    own = ranks.owned_rows
-    mine = np.ascontiguousarray(tensors[own])
-    d = cloud.dim
-    trace = np.trace(tensors, axis1=1, axis2=2)
-    k = min(part.n, 2 * d + 1)
-    jumps = False
-    if len(own):
-        _, nearest = cKDTree(cloud.points).query(cloud.points[own], k=k)
-        ratio = trace[nearest] / trace[own][:, None]
-        jumps = bool(np.max(np.maximum(ratio, 1.0 / ratio)) > JUMP_RATIO)
-    log_mean = _log_mean(comm, mine, part.n)
-    metric = voronoi.metric_of(log_mean)
-    low, high = _box(comm, cloud.points[own])
-    _, _, on_low, on_high = voronoi.box_faces(cloud.points[own], low, high)
-    on_box = bool((on_low | on_high).any(axis=1)[cloud.boundary[own]].all())
-    defect = voronoi.anisotropy_defect(mine, metric) if len(own) else -1.0
-    return Medium(
-        dim=d,
-        box=bool(comm.allreduce(on_box, op=MPI.LAND)),
-        jumps=bool(comm.allreduce(jumps, op=MPI.LOR)),
-        defect=float(comm.allreduce(defect, op=MPI.MAX)),
-        anisotropy=voronoi.anisotropy_of(log_mean),
-        coupling=float(comm.allreduce(coupling(mine) if len(own) else 0.0, op=MPI.MAX)),
-    )
-
-
-def _frame(ranks: _Ranks, distributed: DistributedProblem, part: Part) -> voronoi.Frame:
-    """voronoi's metric and box of the whole cloud (its kind of cells follows the final halo)."""
-    comm = ranks.comm
-    cloud, mobility = _reference(ranks, distributed, part)
-    own = ranks.owned_rows
-    tensors = np.ascontiguousarray(mobility.evaluate(cloud.points)[own])
-    log_mean = _log_mean(comm, tensors, part.n)
-    low, high = _box(comm, cloud.points[own])
-    return voronoi.Frame(
-        metric=voronoi.metric_of(log_mean),
-        anisotropy=voronoi.anisotropy_of(log_mean),
-        lower=low,
-        upper=high,
-        lattice=False,
-    )
-
-
-def _gathered_fit(comm: Any) -> FitSolver:
-    """voronoi's jump fit on the whole cloud: every rank gathers the ranks' equations (each of
-    its own rows) and free pairs (by the particles' input numbers, as the serial cloud numbers
-    them), solves the one problem and takes its pairs' transmissibilities."""
-
-    def solve(
-        problem: FitProblem,
-    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64], NDArray[np.bool_]]:
-        pieces = comm.allgather(problem)
-        keys = np.vstack([piece.keys for piece in pieces])
-        unique, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
-        inverse = inverse.ravel()
-        starts = np.cumsum([0] + [len(piece.keys) for piece in pieces])
-        merged = FitProblem(
-            keys=unique,
-            t0=np.concatenate([piece.t0 for piece in pieces])[first],
-            rows=np.concatenate([piece.rows for piece in pieces]),
-            cols=np.concatenate(
-                [inverse[start + piece.cols] for start, piece in zip(starts, pieces, strict=False)]
-            ),
-            vals=np.concatenate([piece.vals for piece in pieces]),
-            equations=np.concatenate([piece.equations for piece in pieces]),
-            rhs=np.concatenate([piece.rhs for piece in pieces]),
-            scale=np.concatenate([piece.scale for piece in pieces]),
-            dim=problem.dim,
-        )
-        t, equations, residual, kept = solve_fit(merged)
-        mine = inverse[starts[comm.Get_rank()] : starts[comm.Get_rank()] + len(problem.keys)]
-        return t[mine], equations, residual, kept
-
-    return solve
-
-
-def _with_lattice(ranks: _Ranks, part: Part, frame: voronoi.Frame) -> voronoi.Frame:
-    """The frame with ``lattice``: whether every rank's particles and ghosts are box cells (then
-    so is the whole cloud: the blocks overlap by the halo)."""
-    MPI = mpi()
-    points = ranks.cloud(part).reference().points
-    mine = voronoi.lattice_cells(points, frame.metric, frame.lower, frame.upper)
-    lattice = bool(ranks.comm.allreduce(mine, op=MPI.LAND))
-    return dataclasses.replace(frame, lattice=lattice)
 
 
 def _assemble(
     local: LocalProblem,
     disc: Discretisation,
-    frame: voronoi.Frame | None,
+    options: Any,
     box: tuple[NDArray[np.float64], NDArray[np.float64]],
     any_neumann: bool,
     say: Reporter,
 ) -> tuple[Geometry, Pairs | None, Assembled]:
     """The serial driver's assembly (:func:`anisph.system.assembled.assemble_system`) on a rank's
-    particles and ghosts, with the whole cloud's box and the rank's voronoi frame: the geometry,
-    the kernel's pairs where needed, and the system."""
-    module = scheme_module(disc.scheme)
+    particles and ghosts, with the whole cloud's box and the scheme's options for the rank's
+    part (:meth:`~anisph.operators.base.Scheme.for_part`): the geometry, the kernel's pairs
+    where needed, and the system."""
     geometry = disc.geometry(local.cloud)
-    pairs = geometry.pairs if kernel_pairs_needed(module, disc, any_neumann) else None
-    options: dict[str, Any] = {}
-    if frame is not None:
-        options["frame"] = frame
-    if disc.scheme == "mfdm":
-        # Forked LP workers inside an MPI rank: one process per rank instead.
-        options.setdefault("processes", 1)
-    built = assemble_system(local, geometry, disc, module, box=box, options=options, say=say)
+    needed = kernel_pairs_needed(get_scheme(disc.scheme), disc, any_neumann)
+    pairs = geometry.pairs if needed else None
+    built = assemble_system(local, geometry, disc, box=box, options=options, say=say)
     return geometry, pairs, built
+
+
+def _part(ranks: _Ranks, distributed: DistributedProblem, part: Part) -> SchemePart:
+    """The rank's particles and ghosts as a scheme sees a part of the whole cloud (reference
+    frame), with the ranks' collective operations."""
+    cloud, mobility = _reference(ranks, distributed, part)
+    comm = ranks.comm
+    return SchemePart(
+        points=cloud.points,
+        tensors=mobility.evaluate(cloud.points),
+        owned=ranks.is_owned,
+        ids=np.asarray(ranks.local["index"], dtype=np.int64),
+        n=part.n,
+        reduce=_reducer(comm),
+        allgather=comm.allgather,
+        rank=comm.Get_rank(),
+    )
+
+
+def _reducer(comm: Any) -> Callable[[Any, str], Any]:
+    """reduce(value, op) over the ranks: arrays element-wise (float64), scalars and flags as
+    they are."""
+    MPI = mpi()
+    ops = {"sum": MPI.SUM, "min": MPI.MIN, "max": MPI.MAX, "and": MPI.LAND, "or": MPI.LOR}
+
+    def reduce(value: Any, op: str) -> Any:
+        if isinstance(value, np.ndarray):
+            out = np.array(value, dtype=np.float64)
+            comm.Allreduce(MPI.IN_PLACE, out, op=ops[op])
+            return out
+        return comm.allreduce(value, op=ops[op])
+
+    return reduce
+
+
+def _anisotropy(scheme_part: SchemePart) -> float:
+    """cond(Mbar) of the whole medium (its log-Euclidean mean tensor over every rank's own
+    particles)."""
+    owned = scheme_part.tensors[scheme_part.owned]
+    d = scheme_part.points.shape[1]
+    total = log_sum(owned) if len(owned) else np.zeros((d, d))
+    return anisotropy_of(scheme_part.reduce(np.ascontiguousarray(total), "sum") / scheme_part.n)
 
 
 def _warn_unstable(
@@ -802,8 +742,9 @@ def _flux_and_outflow(
     Lp[mine] = reaction
     outflow = built.volumes[own] * (local.source_values[own] + Lp)
     mobility = local.mobility_values
-    if disc.flux == "pairs":
+    flux = disc.flux_method
+    if flux == "pairs":
         u = (built.pair_flux(geometry, mobility) @ p).reshape(n, d)[own]
     else:
-        u = flux_values(geometry, mobility, p, disc.flux)[own]
+        u = flux_values(geometry, mobility, p, flux)[own]
     return np.ascontiguousarray(u), outflow

@@ -1,6 +1,6 @@
 """Ghost particles: every particle of another rank within a given reach of this rank's particles.
 
-The reach (:func:`anisph.parallel.reach.halo_width`) is how far a row's entries depend on other
+The reach (:func:`anisph.parallel.reach.scheme_reach`) is how far a row's entries depend on other
 particles: 2h for the kernel sums, 4h for the two-step products, the stencil radius of mfdm.
 Each rank's ghosts are the other ranks' particles inside the bounding box of its own particles
 grown by the reach on every side (a box, so that a part of a lattice with its ghosts is again a

@@ -32,7 +32,18 @@ from numpy.typing import NDArray
 
 from ..core.cloud import DEFAULT_ETA, lattice_rows, smooth_map_bound
 from ..io.grids import CartesianGrid
-from ..io.points import AXES, READ_FORMATS, _group_columns, read_cloud
+from ..io.points import (
+    AXES,
+    NPZ_POINTS,
+    NPZ_SPACING,
+    READ_FORMATS,
+    _group_columns,
+    npz_dtype,
+    npz_names,
+    npz_points,
+    npz_spacing,
+    read_cloud,
+)
 from ._mpi import mpi
 from .problem import FIELD, Part, block, global_spacing
 
@@ -274,56 +285,41 @@ def _npz_rows(
         raise ValueError(f"{path}: not a readable .npz archive ({exc})") from None
     with archive:
         names = [name[:-4] for name in archive.namelist() if name.endswith(".npy")]
-        if "points" not in names:
-            raise ValueError(
-                f"{path}: no 'points' array (N, d); arrays found: {', '.join(names) or 'none'}"
-            )
+        # Each array's member by the name read_cloud reads it under.
+        members = npz_names(path, {name: name for name in names})
         headers = {}
-        for name in names:
-            with archive.open(name + ".npy") as stream:
+        for name, member in members.items():
+            with archive.open(member + ".npy") as stream:
                 headers[name] = _npy_header(stream)
-        n = headers["points"][0][0]
+        n = headers[NPZ_POINTS][0][0]
         start, stop = block(n, comm)
         arrays: dict[str, NDArray[Any]] = {}
         spacing = None
-        for name in names:
+        for name, member in members.items():
             shape, fortran, dtype = headers[name]
-            if dtype.kind not in "biuf":
-                raise ValueError(
-                    f"{path}: array {name!r} has dtype {dtype}; only numbers and booleans are read"
-                )
-            with archive.open(name + ".npy") as stream:
+            npz_dtype(path, member, dtype)
+            with archive.open(member + ".npy") as stream:
                 _npy_header(stream)
-                if name == "spacing":
-                    if shape != ():
-                        raise ValueError(f"{path}: 'spacing' must be a single number")
-                    spacing = float(np.frombuffer(stream.read(dtype.itemsize), dtype)[0])
+                if name == NPZ_SPACING:
+                    count = math.prod(shape)
+                    value = np.frombuffer(stream.read(dtype.itemsize * count), dtype, count)
+                    spacing = npz_spacing(path, value.reshape(shape))
                     continue
                 if not shape or shape[0] != n:
                     raise ValueError(
-                        f"{path}: {name!r} must have one row per particle ({n}), got shape {shape}"
+                        f"{path}: {member!r} must have one row per particle ({n}), got shape "
+                        f"{shape}"
                     )
                 if fortran:
                     raise ValueError(
-                        f"{path}: array {name!r} is stored in Fortran order; only C-ordered "
+                        f"{path}: array {member!r} is stored in Fortran order; only C-ordered "
                         "arrays are read by rows (np.savez writes C order)"
                     )
                 row = dtype.itemsize * math.prod(shape[1:])
                 _skip(stream, start * row)
                 raw = stream.read((stop - start) * row)
                 arrays[name] = np.frombuffer(raw, dtype).reshape((stop - start, *shape[1:])).copy()
-    for plural in ("volume", "normal"):
-        if f"{plural}s" in arrays:
-            if plural in arrays:
-                raise ValueError(
-                    f"{path}: both {plural!r} and {plural + 's'!r} are given; keep one"
-                )
-            arrays[plural] = arrays.pop(f"{plural}s")
-    points = arrays.pop("points").astype(np.float64)
-    if points.ndim == 1:
-        points = points[:, None]
-    if points.ndim != 2 or points.shape[1] not in (1, 2, 3):
-        raise ValueError(f"{path}: 'points' must have shape (N, d) with d in 1..3")
+    points = npz_points(path, arrays.pop(NPZ_POINTS), headers[NPZ_POINTS][0])
     return points, arrays, spacing, n
 
 

@@ -27,7 +27,12 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ..core.exceptions import SolverError
-from ..system.solvers import FLOOR_MIN_TOL, REFINEMENT_STEPS, ROUNDOFF_FACTOR
+from ..system.solvers import (
+    FLOOR_MIN_TOL,
+    REFINEMENT_STEPS,
+    ROUNDOFF_FACTOR,
+    failure_advice,
+)
 from ._mpi import mpi, petsc
 
 DEFAULT_PC = "gamg"
@@ -35,6 +40,14 @@ DEFAULT_PC = "gamg"
 
 GMRES_RESTART = 50
 """Krylov vectors kept by GMRES, as the serial solver."""
+
+PETSC_ADVICE = (
+    "a larger maxiter (-ksp_max_it) or a looser tol, another preconditioner (-pc_type hypre, "
+    "-pc_type gamg -pc_gamg_threshold 0.02), or solver='direct' (-pc_type lu "
+    "-pc_factor_mat_solver_type mumps)"
+)
+"""The alternatives :func:`~anisph.system.solvers.failure_advice` suggests after a PETSc Krylov
+solve missed its tolerance: the serial ones, spelled as PETSc options."""
 
 DEFAULT_MAXITER = 500
 """Krylov iteration limit when none is given, as the serial solver."""
@@ -183,25 +196,13 @@ def solve(
     info["residual"] = float(final) if finite else float("inf")
     info["residual_floor"] = floor
     if not final <= max(tol, floor):
-        advice = (
-            "a larger maxiter (-ksp_max_it) or a looser tol, another preconditioner "
-            "(-pc_type hypre, -pc_type gamg -pc_gamg_threshold 0.02), or solver='direct' "
-            "(-pc_type lu -pc_factor_mat_solver_type mumps)"
-            if info["ksp_type"] != PETSc.KSP.Type.PREONLY
-            else "a looser tol, or check that the problem determines p (boundary data on a "
-            "connected cloud)"
-        )
-        stalled = (
-            "; a residual that stalls near 1 means the discrete operator itself is unstable for "
-            "this medium (jumps of M: scheme='voronoi' is conservative and monotone at any "
-            "contrast)"
-            if final > 0.1
-            else ""
-        )
         raise SolverError(
             f"{info['solver']} solve did not reach tol={tol:g}: true relative residual "
             f"{info['residual']:.3g} after {info['iterations']} iterations (KSP "
-            f"{info['converged_reason']}). Try {advice}{stalled}",
+            f"{info['converged_reason']}). "
+            + failure_advice(
+                final, direct=info["ksp_type"] == PETSc.KSP.Type.PREONLY, iterative=PETSC_ADVICE
+            ),
             residuals=info["residuals"] + [info["residual"]],
             solver=info["solver"],
         )

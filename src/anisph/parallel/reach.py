@@ -3,17 +3,13 @@
 A rank builds the rows of its own particles with the serial code on its particles and ghosts;
 a row is the serial one when every particle it depends on is there. Row I depends on
 
-- the particles within 2h of I (h = eta dx) for the kernel sums, the gradients and the Neumann
-  rows of brookshaw, schwaiger and full-moment;
-- within 4h for the two-step products of lukyanov-vuik and two-step (the gradient at each
-  neighbour J needs J's own neighbours);
-- within the largest candidate radius (``max_radius``, in dx; by default the largest of
-  :func:`anisph.operators.mfdm.default_max_radius` over the medium, which grows with its
-  anisotropy) for mfdm's positive stencils and for positive Neumann rows (at least
-  :data:`anisph.system.neumann.POSITIVE_MAX_RADIUS`);
-- for voronoi, the points that decide I's cell: empty circles of the triangulation span a few
-  spacings in the frame of the metric, VORONOI_REACH sqrt(cond(Mbar)) dx in r (the cells of a
-  strongly anisotropic medium are long), plus 2h when the flux blends in the kernel's fit;
+- the particles the scheme's row reaches (:meth:`anisph.operators.base.Scheme.reach`): within 2h
+  (h = eta dx) for the kernel sums and gradients, 4h for the two-step products, the largest
+  candidate radius for positive stencils, the points that decide a Voronoi cell;
+- for positive Neumann rows, the largest candidate radius of positive stencils (at least
+  :data:`anisph.system.neumann.POSITIVE_MAX_RADIUS`; by default the largest of
+  :func:`anisph.operators.positive.default_max_radius` over the medium, which grows with its
+  anisotropy);
 - within 2h (h = 2 dx, the cubic kernel) of I for Shepard volumes computed on the ranks.
 
 The halo is the largest of the reaches that apply.
@@ -21,19 +17,11 @@ The halo is the largest of the reaches that apply.
 
 from __future__ import annotations
 
-import math
-
 from ..core.kernels import Kernel, get_kernel
-from ..operators import mfdm, voronoi
+from ..operators.base import Reach, Scheme
+from ..operators.positive import DEFAULT_MAX_RADIUS
 from ..system.neumann import POSITIVE_MAX_RADIUS
 from ..system.options import Discretisation
-
-VORONOI_REACH = 2.0 * voronoi.MIRROR_LAYERS
-"""Ghost layer of voronoi in units of sqrt(cond(Mbar)) dx: twice the layer its clipping mirrors,
-in spacings."""
-
-TWO_STEP = ("lukyanov-vuik", "two-step")
-"""Schemes whose rows are products of two 2h stencils."""
 
 
 def kernel_reach(eta: float, kernel: str | Kernel, dim: int) -> float:
@@ -43,29 +31,25 @@ def kernel_reach(eta: float, kernel: str | Kernel, dim: int) -> float:
 
 
 def scheme_reach(
+    scheme: Scheme,
     disc: Discretisation,
     dim: int,
     neumann: bool,
     anisotropy: float = 1.0,
-    positive_radius: float = mfdm.DEFAULT_MAX_RADIUS,
+    positive_radius: float = DEFAULT_MAX_RADIUS,
 ) -> float:
-    """The ghost layer (in dx) the rows of ``disc``'s (resolved, not "auto") scheme need, with its
-    flux and, where the problem has Neumann particles (``neumann``), its Neumann rows;
-    ``anisotropy``: cond(Mbar) of the medium (voronoi); ``positive_radius``: the largest default
-    candidate radius of positive stencils over the medium (mfdm, positive Neumann rows)."""
+    """The ghost layer (in dx) the rows of ``scheme`` (``disc``'s, resolved) need, with its flux
+    and, where the problem has Neumann particles (``neumann``), its Neumann rows;
+    ``anisotropy``: cond(Mbar) of the medium; ``positive_radius``: the largest default candidate
+    radius of positive stencils over the medium."""
     pairs = kernel_reach(disc.eta, disc.kernel, dim)
-    if disc.scheme in TWO_STEP:
-        width = 2.0 * pairs
-    elif disc.scheme == "mfdm":
-        radius = disc.options.get("max_radius")
-        width = max(positive_radius if radius is None else float(radius), pairs)
-    elif disc.scheme == "voronoi":
-        width = VORONOI_REACH * math.sqrt(anisotropy) + (pairs if disc.flux == "pairs" else 0.0)
-    else:
-        width = pairs
-    width = max(width, pairs)
+    options = disc.scheme_options
+    reach = Reach(
+        pairs=pairs, anisotropy=anisotropy, positive_radius=positive_radius, flux=disc.flux_method
+    )
+    width = max(scheme.reach(options, reach), pairs)
     if neumann and disc.rows == "positive":
-        radius = disc.options.get("max_radius") if disc.scheme == "mfdm" else None
+        radius = scheme.candidate_radius(options)
         cap = positive_radius if radius is None else float(radius)
         width = max(width, POSITIVE_MAX_RADIUS, cap, pairs)
     return width

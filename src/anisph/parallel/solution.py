@@ -17,11 +17,12 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 
-from ..analysis.errors import field_values
+from ..analysis.errors import relative_errors
 from ..core.cloud import ParticleCloud
 from ..core.tensors import TensorField
 from ..io.points import write
-from ..system.solution import Solution
+from ..system.selection import Where, selected
+from ..system.solution import Solution, undefined_outflow
 from ._mpi import mpi
 from .problem import FIELD, LocalProblem
 
@@ -201,88 +202,33 @@ class ParallelSolution:
         """
         MPI = mpi()
         comm = self.comm
-        problem = self.problem
-        cloud = problem.cloud
-        pts = cloud.points
-        pressure = problem.exact_pressure if pressure is None else pressure
-        flux = problem.exact_flux if flux is None else flux
-        if pressure is None and flux is None:
-            raise ValueError("errors needs pressure= or flux= (the problem has no exact solution)")
-        mask = problem.unknown_mask & cloud.interior
-        if not comm.allreduce(bool(mask.any()), op=MPI.LOR):
-            raise ValueError("errors: the problem has no interior unknown particle")
-        v = cloud.volumes[mask]
-        out: dict[str, float] = {}
+        return relative_errors(
+            self.problem,
+            self.pressure,
+            self.flux,
+            pressure,
+            flux,
+            total=lambda value: float(comm.allreduce(float(value), op=MPI.SUM)),
+            top=lambda value: float(comm.allreduce(float(value), op=MPI.MAX)),
+            anywhere=lambda value: bool(comm.allreduce(bool(value), op=MPI.LOR)),
+        )
 
-        def total(value: float) -> float:
-            return float(comm.allreduce(float(value), op=MPI.SUM))
-
-        def top(value: float) -> float:
-            return float(comm.allreduce(float(value), op=MPI.MAX))
-
-        if pressure is not None:
-            p = field_values(pressure, pts, (cloud.n,), "pressure")
-            ph = self.pressure
-            if problem.pure_neumann:
-                vol = cloud.volumes
-                weight = total(vol.sum())
-                p = p - total(vol @ p) / weight
-                ph = ph - total(vol @ ph) / weight
-            diff = (ph - p)[mask]
-            out["e_p"] = float(np.sqrt(total(v @ diff**2) / total(v @ p[mask] ** 2)))
-            out["e_p_max"] = top(np.abs(diff).max(initial=0.0)) / top(
-                np.abs(p[mask]).max(initial=0.0)
-            )
-        if flux is not None:
-            u = field_values(flux, pts, (cloud.n, cloud.dim), "flux")
-            diff = np.linalg.norm(self.flux - u, axis=1)[mask]
-            mag = np.linalg.norm(u, axis=1)[mask]
-            out["e_u"] = float(np.sqrt(total(v @ diff**2) / total(v @ mag**2)))
-            out["e_u_max"] = top(diff.max(initial=0.0)) / top(mag.max(initial=0.0))
-        return out
-
-    def boundary_flux(
-        self, where: str | ArrayLike | Callable[[NDArray[np.float64]], ArrayLike]
-    ) -> float:
+    def boundary_flux(self, where: Where) -> float:
         """The total outward flux through the selected particles, summed over the ranks
         (:meth:`anisph.system.solution.Solution.boundary_flux`; collective).
 
         Parameters
         ----------
-        where : "dirichlet", "neumann", "boundary", a boolean mask of the rank's particles, or a
-            callable(points) returning a mask
+        where : "dirichlet", "neumann", "boundary", a boolean mask of the rank's particles,
+            indices of particles in the input order (the same on every rank), or a
+            callable(points) returning a mask (:func:`~anisph.system.selection.selected`)
         """
         MPI = mpi()
-        problem = self.problem
-        named = {
-            "dirichlet": problem.dirichlet_mask,
-            "neumann": problem.neumann_mask,
-            "boundary": ~problem.unknown_mask,
-        }
-        if isinstance(where, str):
-            if where not in named:
-                raise ValueError(
-                    f"where must be {', '.join(map(repr, named))}, a mask or a callable, got "
-                    f"{where!r}"
-                )
-            mask = named[where]
-        else:
-            mask = np.asarray(where(self.cloud.points) if callable(where) else where)
-            if mask.dtype != bool or mask.shape != (self.cloud.n,):
-                raise ValueError(
-                    f"where: a mask must be boolean of shape ({self.cloud.n},) (the rank's "
-                    f"particles), got {mask.dtype} {mask.shape}"
-                )
-        selected = self.outflow[mask]
-        undefined = self.comm.allreduce(bool(np.isnan(selected).any()), op=MPI.LOR)
-        if undefined:
-            raise ValueError(
-                f"boundary_flux: scheme {self.info.get('scheme')!r} has no row of its own at some "
-                "selected particles (it assembles the unknown particles' rows only), so its flux "
-                "there is not defined; use a scheme with pair fluxes (brookshaw) for boundary and "
-                "well rates"
-            )
-        return float(self.comm.allreduce(float(selected.sum()), op=MPI.SUM))
+        mask = selected(where, self.problem, index=self.index, n_total=self.n_global)
+        chosen = self.outflow[mask]
+        if self.comm.allreduce(bool(np.isnan(chosen).any()), op=MPI.LOR):
+            raise undefined_outflow(str(self.info.get("scheme")), "some selected particles")
+        return float(self.comm.allreduce(float(chosen.sum()), op=MPI.SUM))
 
     def write(self, path: str | Path) -> Path:
         """Write the solution as a parallel VTU: ``path`` (``.pvtu``) and one piece per rank

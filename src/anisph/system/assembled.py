@@ -19,6 +19,8 @@ from numpy.typing import NDArray
 
 from ..core.progress import Reporter
 from ..core.sph import GRADIENT_WEIGHTS, Geometry
+from ..operators import get_scheme
+from ..operators.base import Assembly, Scheme
 from .boundary import SystemOperator, rhs, system
 from .box import box_boundary
 from .flux import blended_flux_operator, pair_flux_operator
@@ -79,12 +81,12 @@ class Assembled:
         return blended_flux_operator(geometry, mobility, self.own_flux, self.own_smooth)
 
 
-def kernel_pairs_needed(module: Any, disc: Discretisation, any_neumann: bool) -> bool:
+def kernel_pairs_needed(scheme: Scheme, disc: Discretisation, any_neumann: bool) -> bool:
     """Whether the kernel's pairs are needed: a scheme with its own connectivity (voronoi) needs
     them only for gradient fluxes or gradient Neumann rows."""
     return not (
-        not getattr(module, "KERNEL_PAIRS", True)
-        and disc.flux == "pairs"
+        not scheme.capabilities.kernel_pairs
+        and disc.flux_method == "pairs"
         and (disc.rows == "conservative" or not any_neumann)
     )
 
@@ -93,11 +95,10 @@ def assemble_system(
     problem: Problem,
     geometry: Geometry,
     disc: Discretisation,
-    module: Any,
     *,
     matrix_free: bool = False,
     box: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
-    options: dict[str, Any] | None = None,
+    options: Any = None,
     drop_cache: bool = True,
     timings: dict[str, float] | None = None,
     say: Reporter | None = None,
@@ -108,37 +109,40 @@ def assemble_system(
     Parameters
     ----------
     problem : the problem on the geometry's cloud (a rank's :class:`LocalProblem` in parallel)
-    geometry, disc, module : the geometry, the discretisation and its scheme's module
-    matrix_free : apply L without a matrix (``module.operator``; the caller decides)
+    geometry, disc : the geometry and the discretisation (its scheme resolved, not "auto")
+    matrix_free : apply L without a matrix (:meth:`Scheme.operator`; the caller decides)
     box : the whole cloud's box for the boundary points (None: this cloud's own)
-    options : scheme options beyond ``disc.options`` (a rank's voronoi frame, mfdm's processes)
+    options : the scheme's typed options (None: ``disc.scheme_options``; a rank's carry its part
+        of the whole cloud, :meth:`Scheme.for_part`)
     drop_cache : drop the geometry's kernel sums and weights that the solve no longer needs
     timings : receives "assembly" (L) and "system" (R, A, b) in seconds
     say : progress lines
     """
-
     t0 = time.perf_counter()
-    kwargs = dict(disc.options)
-    kwargs.update(options or {})
+    scheme = get_scheme(disc.scheme)
+    capabilities = scheme.capabilities
+    flux = disc.flux_method
     # A scheme with boundary points (mfdm, voronoi) takes the problem's boundary and data, except
     # for pair fluxes read from the matrix (mfdm): boundary points put part of it in the data.
-    if (
-        getattr(module, "BOUNDARY_POINTS", False)
-        and (disc.flux != "pairs" or getattr(module, "OWN_PAIR_FLUX", False))
-        and "boundary" not in disc.options
-    ):
-        kwargs["boundary"] = box_boundary(problem, box)
-    info: dict[str, Any] = {}
-    build = module.operator if matrix_free else module.assemble
-    L = build(geometry, problem.mobility, info=info, progress=say, **kwargs)
-    boundary_rhs = info.pop("boundary_rhs", None)
+    boundary = (
+        box_boundary(problem, box)
+        if capabilities.boundary_points and (flux != "pairs" or capabilities.own_pair_flux)
+        else None
+    )
+    build = scheme.operator if matrix_free else scheme.assemble
+    built: Assembly = build(
+        geometry,
+        problem.mobility,
+        disc.scheme_options if options is None else options,
+        boundary=boundary,
+        progress=say,
+    )
+    L = built.operator
     # A scheme with its own cells (voronoi) divides its rows by their volumes and reconstructs
     # the flux from its faces.
-    volumes = info.pop("volumes", problem.cloud.volumes)
-    own_flux = info.pop("pair_flux", None)
-    own_areas = info.pop("boundary_area", None)
-    own_smooth = info.pop("smooth", None)
-    unassembled = not sp.issparse(L)
+    volumes = problem.cloud.volumes if built.volumes is None else built.volumes
+    unassembled = not built.assembled
+    info: dict[str, Any] = {"nnz": None if unassembled else int(L.nnz), **built.diagnostics}
     if timings is not None:
         timings["assembly"] = time.perf_counter() - t0
         if say is not None:
@@ -147,23 +151,25 @@ def assemble_system(
 
     t0 = time.perf_counter()
     R = None
+    neumann_data = None
     if problem.neumann_mask.any():
-        R, neumann_info = neumann_rows_of(
+        rows = neumann_rows_of(
             problem,
             geometry,
             disc.rows,
             progress=say,
             operator=None if unassembled else L,
             volumes=volumes,
-            areas=own_areas,
+            areas=built.boundary_area,
         )
-        info.update(neumann_info)
+        R, neumann_data = rows.matrix, rows.rhs
+        info.update(rows.diagnostics)
     b = rhs(problem)
+    boundary_rhs = built.boundary_rhs
     if boundary_rhs is not None:
         # The data terms of the boundary particles' own rows (voronoi's patches reported where
         # they leave) belong to their outflow, not to their boundary rows.
         b = b + np.where(problem.unknown_mask, boundary_rhs, 0.0)
-    neumann_data = info.pop("neumann_rhs", None)
     if neumann_data is not None:
         # Positive Neumann rows carry their own data (balance rows: the source and the fluxes
         # folded in; corner rows: a combination of the faces' data).
@@ -175,7 +181,7 @@ def assemble_system(
     # A conservative scheme's V L is symmetric: the solver may then run CG on the system
     # reduced to the unknowns (conservative Neumann rows R_N = w_N L_N scaled back by V_N / w_N).
     row_scale = None
-    if not unassembled and getattr(module, "SYMMETRIC_WITH_VOLUMES", False):
+    if not unassembled and capabilities.symmetric_with_volumes:
         row_scale = np.array(volumes, dtype=np.float64)
         if R is not None and disc.rows == "conservative":
             rows_n = np.flatnonzero(problem.neumann_mask)
@@ -190,12 +196,12 @@ def assemble_system(
         )
         nnz = preconditioner.nnz
     else:
-        A, _ = system(problem, L, R, overwrite=disc.flux != "pairs")
+        A, _ = system(problem, L, R, overwrite=flux != "pairs")
         nnz = A.nnz
     if drop_cache:
         # The operators are built: the kernel sums and the other weights (~40 % of the solve's
         # peak memory at 1e6) are not needed for the solve and come back on demand.
-        keep = {"pairs", GRADIENT_WEIGHTS.get(disc.flux, "pairs")} | (
+        keep = {"pairs", GRADIENT_WEIGHTS.get(flux, "pairs")} | (
             {GRADIENT_WEIGHTS[geometry.gradient_method]} if unassembled else set()
         )
         geometry.drop_cached(keep=tuple(keep))
@@ -204,11 +210,11 @@ def assemble_system(
     return Assembled(
         A=A,
         b=b,
-        L=L if unassembled or disc.flux == "pairs" else None,
+        L=L if unassembled or flux == "pairs" else None,
         R=R,
         volumes=volumes,
-        own_flux=own_flux,
-        own_smooth=own_smooth,
+        own_flux=built.pair_flux,
+        own_smooth=built.smooth,
         boundary_rhs=boundary_rhs,
         held=held,
         boundary_rows=boundary_rows,

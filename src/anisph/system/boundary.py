@@ -58,8 +58,9 @@ class SystemOperator(spla.LinearOperator):
     """A p: -(L p)_I on unknown rows, p_I on Dirichlet rows, -(R p) on Neumann rows, for an operator
     L.
 
-    ``R`` (n_Neumann, N) holds the Neumann flux balances (:func:`anisph.neumann.neumann_rows`), or
-    None for a problem without Neumann particles. The matrix form is :func:`system`.
+    ``R`` (n_Neumann, N) holds the Neumann flux balances
+    (:func:`anisph.system.neumann.neumann_rows`), or None for a problem without Neumann particles.
+    The matrix form is :func:`system`.
     """
 
     def __init__(

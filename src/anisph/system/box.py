@@ -1,6 +1,7 @@
 """The boundary of a problem on a box, as the positive stencils see it
-(:class:`anisph.operators.positive.BoxBoundary`): which parts of the faces carry Dirichlet data
-(known at any point: the problem's ``dirichlet`` callable) and which a flux condition.
+(:class:`anisph.operators.positive.boundary.BoxBoundary`): which parts of the faces carry
+Dirichlet data (known at any point: the problem's ``dirichlet`` callable) and which a flux
+condition.
 """
 
 from __future__ import annotations

@@ -7,13 +7,14 @@
 - unknown particles: -(L_h p)_I = g_I with the chosen scheme;
 - Dirichlet particles: identity rows p_I = p_D(r_I);
 - Neumann particles: the flux balance u_h . n_I = -(M_I <grad p>_I) . n_I = q_N(r_I) with the
-  scheme's own gradient (``neumann_rows``; by default the scheme's ``DEFAULT_NEUMANN_ROWS``, else
-  the discretisation's ``gradient``): "quadratic" imposes the condition to O(h^2), "sph" to O(h);
-  "positive" uses positive stencils (monotone: the PDE with the condition folded in where such a
-  row exists, else a first-order flux row; mfdm's default, see :mod:`anisph.system.neumann`);
-  "conservative" the balance of the particle's cell (voronoi's default). Matching the scheme
-  matters more than the order (measured: benchmarks/README.md, "Neumann rows"). Known weakness:
-  the gradient rows have no sign structure, and at anisotropy 1e-3 with no-flow boundaries (the
+  scheme's own gradient (``neumann_rows``; by default the scheme's
+  ``capabilities.default_neumann_rows``, else the discretisation's ``gradient``): "quadratic"
+  imposes the condition to O(h^2), "sph" to O(h); "positive" uses positive stencils (monotone:
+  the PDE with the condition folded in where such a row exists, else a first-order flux row;
+  mfdm's default, see :mod:`anisph.system.neumann`); "conservative" the balance of the
+  particle's cell (voronoi's default). Matching the scheme matters more than the order
+  (measured: benchmarks/README.md, "Neumann rows"). Known weakness: the gradient rows have no
+  sign structure, and at anisotropy 1e-3 with no-flow boundaries (the
   wells case) lukyanov-vuik overshoots badly;
 - pure Neumann problems: the constant is fixed by the zero-mean constraint sum_I V_I p_I = 0 through
   a Lagrange multiplier lambda that adds a uniform source to the unknown rows. lambda measures the
@@ -41,8 +42,8 @@ from ..core.exceptions import AnisphWarning
 from ..core.kernels import Kernel
 from ..core.progress import Reporter, Task, reporter
 from ..core.sph import Geometry
-from ..operators import AUTO, scheme_module
-from ..operators.auto import choose as choose_scheme
+from ..operators import get_scheme, resolve
+from ..operators.base import Scheme
 from .assembled import assemble_system, kernel_pairs_needed
 from .boundary import SystemOperator, system
 from .flux import flux_operator, flux_values
@@ -77,18 +78,17 @@ def _warn_unstable(A: sp.csr_matrix, problem: Problem, scheme: str) -> None:
         )
 
 
-def _matrix_free_wanted(
-    options: SolverOptions, module: Any, scheme: str, geometry: Geometry
-) -> bool:
+def _matrix_free_wanted(options: SolverOptions, scheme: Scheme, geometry: Geometry) -> bool:
+    has_form = scheme.capabilities.matrix_free
     if options.matrix_free is None:
         # The matrix-free form pays where AMG would run: estimate nnz of the 4h stencil as 2^d
         # times the 2h one.
         estimate = 2**geometry.dim * (len(geometry.pairs) + geometry.n)
         large = options.solver == "amg" or (options.solver == "auto" and estimate > DIRECT_MAX_NNZ)
-        return hasattr(module, "operator") and compiled.enabled() and large
-    if options.matrix_free and not hasattr(module, "operator"):
+        return has_form and compiled.enabled() and large
+    if options.matrix_free and not has_form:
         raise ValueError(
-            f"matrix_free=True: scheme {scheme!r} has no matrix-free form (lukyanov-vuik has)"
+            f"matrix_free=True: scheme {scheme.name!r} has no matrix-free form (lukyanov-vuik has)"
         )
     return options.matrix_free
 
@@ -160,8 +160,10 @@ def solve(
     tol : relative residual ||b - A p|| / ||b|| that the solve must reach
         Checked after the solve; SolverError otherwise.
     maxiter : Krylov iteration limit
-    flux : "quadratic" (default; least squares, exact for quadratic p) or "sph"
-        The gradient of the flux reconstruction ("sph": the corrected SPH gradient).
+    flux : "quadratic" (least squares, exact for quadratic p), "sph" (the corrected SPH
+        gradient) or "pairs" (the scheme's pair fluxes, :mod:`anisph.system.flux`); None
+        (default): the scheme's own (``capabilities.default_flux``: "pairs" for voronoi,
+        "quadratic" for the others)
     gradient : "quadratic" (default) or "sph"
         The <grad p> inside the scheme's correction terms: "quadratic" (least squares,
         exact for quadratic p, which keeps the corrections consistent next to the boundary and on
@@ -169,7 +171,8 @@ def solve(
         :class:`Geometry` and :func:`anisph.assemble`); measured in the README's table
     neumann_rows : the Neumann rows, "quadratic", "sph" (that gradient), "positive" (monotone
         positive stencils; :mod:`anisph.system.neumann`) or "conservative" (cell balances);
-        None: the scheme's DEFAULT_NEUMANN_ROWS where it names one, else ``gradient``
+        None (default): the scheme's own (``capabilities.default_neumann_rows``) where it names
+        them, else ``gradient``
     krylov : "gmres" (default) or "bicgstab"
     geometry : a ready Geometry of ``problem.cloud``, to share pairs and gradients across solves; it
         fixes eta, kernel and gradient (a contradicting value raises ValueError)
@@ -237,13 +240,13 @@ def solve(
         ),
     )
     say = reporter(progress)
-    chosen = None
-    if disc.scheme == AUTO:
-        scheme_name, reason = choose_scheme(problem.cloud, problem.mobility)
+    scheme_name, chosen = resolve(disc.scheme, problem.cloud, problem.mobility)
+    if chosen is not None:
+        # The chosen scheme's own flux and Neumann rows apply, and its options are checked.
         disc = dataclasses.replace(disc, scheme=scheme_name)
-        chosen = {"scheme": scheme_name, "reason": reason}
-        say(f"scheme auto: {scheme_name} ({reason})")
-    module = scheme_module(disc.scheme)
+        say(f"scheme auto: {scheme_name} ({chosen['reason']})")
+    scheme = get_scheme(disc.scheme)
+    flux = disc.flux_method
     t_start = time.perf_counter()
     own_geometry = geometry is None
     if own_geometry:
@@ -253,7 +256,7 @@ def solve(
     timings: dict[str, float] = {}
 
     t0 = time.perf_counter()
-    needed = kernel_pairs_needed(module, disc, bool(problem.neumann_mask.any()))
+    needed = kernel_pairs_needed(scheme, disc, bool(problem.neumann_mask.any()))
     pairs = geometry.pairs if needed else None
     timings["pairs"] = time.perf_counter() - t0
     if pairs is not None:
@@ -271,13 +274,12 @@ def solve(
         )
 
     # Conservative Neumann rows and pair fluxes read the assembled operator.
-    needs_matrix = disc.rows == "conservative" or disc.flux == "pairs"
+    needs_matrix = disc.rows == "conservative" or flux == "pairs"
     built = assemble_system(
         problem,
         geometry,
         disc,
-        module,
-        matrix_free=not needs_matrix and _matrix_free_wanted(opts, module, disc.scheme, geometry),
+        matrix_free=not needs_matrix and _matrix_free_wanted(opts, scheme, geometry),
         drop_cache=own_geometry,
         timings=timings,
         say=say,
@@ -300,7 +302,7 @@ def solve(
         "bandwidth": None if pairs is None else pairs.bandwidth,
         "nnz": built.nnz,
         "matrix_free": unassembled,
-        "flux_method": disc.flux,
+        "flux_method": flux,
         "gradient": geometry.gradient_method,
         "compiled": compiled.enabled(),
     }
@@ -350,12 +352,12 @@ def solve(
         Lp[held[np.diff(built.boundary_rows.indptr) == 0]] = np.nan
     outflow = volumes * (problem.source_values + Lp)
     mobility = problem.mobility_values
-    if disc.flux == "pairs":
+    if flux == "pairs":
         F = built.pair_flux(geometry, mobility)
         u = (F @ p).reshape(n, -1)
         del L
     else:
-        u = flux_values(geometry, mobility, p, disc.flux)
+        u = flux_values(geometry, mobility, p, flux)
     matrix: sp.csr_matrix | Callable[[], sp.csr_matrix] = A
     if unassembled:
 
@@ -373,11 +375,10 @@ def solve(
         flux=u,
         matrix=matrix,
         rhs=b,
-        flux_operator=F
-        if disc.flux == "pairs"
-        else (lambda: flux_operator(geometry, mobility, disc.flux)),
+        flux_operator=F if flux == "pairs" else (lambda: flux_operator(geometry, mobility, flux)),
         info=info,
         outflow=outflow,
+        volumes=volumes,
     )
 
 
@@ -403,6 +404,7 @@ def _in_physical_frame(problem: Problem, reference: Solution) -> Solution:
         flux_operator=flux_matrix,
         info=info,
         outflow=reference.outflow * float(np.prod(scale)),
+        volumes=reference.volumes * float(np.prod(scale)),
     )
 
 

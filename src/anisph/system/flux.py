@@ -17,10 +17,8 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ..core import compiled
-from ..core.sph import GRADIENTS, Geometry
-
-FLUXES = (*GRADIENTS, "pairs")
-"""The flux reconstructions of :func:`anisph.solve` (``flux=``)."""
+from ..core.compiled.gradients import tensor_gradient
+from ..core.sph import Geometry
 
 
 def pair_flux_operator(L: sp.csr_matrix, points: NDArray[np.float64]) -> sp.csr_matrix:
@@ -67,7 +65,7 @@ def flux_values(
     pairs = geometry.pairs
     w = geometry.gradient_weights_for(method)
     tensors = -np.asarray(mobility, dtype=np.float64).reshape(-1, d, d)
-    return compiled.tensor_gradient(
+    return tensor_gradient(
         pairs.indptr, pairs.j, w, tensors, np.asarray(pressure, dtype=np.float64)
     )
 

@@ -7,7 +7,8 @@ Each row approximates the outward flux -(M_I grad p(r_I)) . n_I, in one of three
 - ``"positive"``: a positive stencil (R p)_I = sum_J s_J (p_J - p_I), s_J >= 0 (-R is a Z-matrix
   row with zero row sum, so a problem whose other rows are monotone, brookshaw or mfdm, stays an
   M-matrix), from linear programs of the positive-stencil machinery MFDM uses
-  (:func:`anisph.operators.positive.positive_stencils`), in two forms (:func:`positive_rows`):
+  (:func:`anisph.operators.positive.stencils.positive_stencils`), in two forms
+  (:func:`positive_rows`):
   where feasible a *balance* row, the PDE at r_I with the boundary condition folded in by flux
   columns (sum_J s_J (p_J - p_I) + sum_B lambda_B q_B = -g_I, consistent to first order as a PDE
   row, which makes the condition second-order accurate: a one-sided row's multipliers are of size
@@ -16,7 +17,7 @@ Each row approximates the outward flux -(M_I grad p(r_I)) . n_I, in one of three
   combination of the faces' conditions whose conormal points into the corner. Where neither
   exists the row is the non-negative least-squares fit of the flux row, inconsistent there but
   still positive; such particles are listed in ``info`` and warned about. The rows' data (which
-  replace q_N) are ``info["neumann_rhs"]``;
+  replace q_N) are :attr:`NeumannRows.rhs`;
 - ``"conservative"``: the scheme's own row at the particle read as the balance of its volume,
   V_N (L_h p)_N = A_N q_N (:func:`conservative_rows`): with a conservative scheme the boundary
   fluxes then balance exactly (no-flow sides pass nothing), and a monotone scheme stays monotone.
@@ -25,6 +26,7 @@ Each row approximates the outward flux -(M_I grad p(r_I)) . n_I, in one of three
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -36,17 +38,22 @@ from ..core.assembly import row_positions
 from ..core.exceptions import AnisphWarning
 from ..core.progress import Reporter
 from ..core.sph import Geometry
-from ..operators.mfdm import default_max_radius, moment_rhs
-from ..operators.positive import moment_indices, positive_stencils, selling, stencil_width
+from ..operators.base import NEUMANN_ROWS
+from ..operators.mfdm import moment_rhs
+from ..operators.positive import (
+    default_max_radius,
+    moment_indices,
+    positive_stencils,
+    selling,
+    stencil_width,
+)
 from .box import box_boundary
 from .problem import Problem
-
-NEUMANN_ROWS = ("quadratic", "sph", "positive", "conservative")
 
 POSITIVE_MAX_RADIUS = 8.0
 """Floor of the largest candidate radius of a positive Neumann stencil, in units of dx (at strong
 anisotropy the rows take mfdm's wider default radii,
-:func:`anisph.operators.mfdm.default_max_radius`)."""
+:func:`anisph.operators.positive.default_max_radius`)."""
 
 POSITIVE_COST_POWER = 3.0
 """q of the LP cost sum_J |e_J|^q s_J of the positive Neumann rows (mfdm's: the size of the
@@ -55,6 +62,23 @@ third-order truncation term)."""
 CORNER_TOLERANCE = 1e-9
 """A Neumann particle is on a face of the cloud's bounding box within this fraction of the box's
 extent (two faces or more: a corner, see :func:`positive_rows`)."""
+
+
+@dataclass
+class NeumannRows:
+    """The Neumann rows of a problem.
+
+    Attributes
+    ----------
+    matrix : (n_N, N) R, the rows of the Neumann particles in the order of the cloud
+    diagnostics : JSON-ready numbers (``neumann_rows`` and the method's own)
+    rhs : (n_N,) the rows' own data, replacing q_N in the right-hand side (positive rows: the
+        source and the fluxes folded in), or None: q_N
+    """
+
+    matrix: sp.csr_matrix
+    diagnostics: dict[str, Any]
+    rhs: NDArray[np.float64] | None = None
 
 
 def flux_rows(problem: Problem, geometry: Geometry, method: str) -> sp.csr_matrix:
@@ -116,12 +140,12 @@ def positive_rows(
     geometry: Geometry,
     max_radius: float | None = None,
     progress: Reporter | None = None,
-) -> tuple[sp.csr_matrix, dict[str, Any]]:
+) -> NeumannRows:
     """Positive Neumann rows (R p)_I = sum_J s_J (p_J - p_I) + sum_y s_y (p_D(y) - p_I) = data_I,
     s >= 0; (n_N, N) and ``info``.
 
     Two constraint sets, the first feasible at the smallest radius of the row (positive
-    stencils of :func:`anisph.operators.positive.positive_stencils`, with the problem's
+    stencils of :func:`anisph.operators.positive.stencils.positive_stencils`, with the problem's
     :func:`anisph.system.box.box_boundary`: flux columns of the Neumann particles, the row's own
     included, and boundary points on the Dirichlet faces):
 
@@ -135,10 +159,10 @@ def positive_rows(
        (both conditions hold at the corner); an averaged normal there may leave -M n_I outside it.
 
     Data terms of boundary points are subtracted from data_I. The system takes the rows as
-    -R p = -data (``info["neumann_rhs"]`` = data replaces q_N).
+    -R p = -data (:attr:`NeumannRows.rhs` = data replaces q_N).
 
-    Returns the rows and ``info``: the number of rows that needed each candidate radius, the
-    fallback (NNLS) rows, the data, and how many rows are balance rows.
+    Returns the rows, their data and diagnostics: the number of rows that needed each candidate
+    radius, the fallback (NNLS) rows, and how many rows are balance rows.
     """
     cloud = problem.cloud
     dx = cloud.spacing
@@ -247,20 +271,23 @@ def positive_rows(
             f"{float(cap.max()):g} dx "
             f"and use a non-negative least-squares one (first: {fallback[0]} at "
             f"{cloud.points[fallback[0]].tolist()}); "
-            "listed in info['neumann_fallback']",
+            "listed in solution.info['neumann_fallback']",
             AnisphWarning,
             stacklevel=3,
         )
     counts = {f"{radius:.3g} dx": count for radius, count in found.radius_counts.items()}
     if fallback:
         counts["fallback"] = len(fallback)
-    return matrix, {
-        "neumann_rows": "positive",
-        "neumann_radius_counts": counts,
-        "neumann_fallback": fallback,
-        "neumann_balance_rows": int(is_balance.sum()),
-        "neumann_rhs": data,
-    }
+    return NeumannRows(
+        matrix,
+        {
+            "neumann_rows": "positive",
+            "neumann_radius_counts": counts,
+            "neumann_fallback": fallback,
+            "neumann_balance_rows": int(is_balance.sum()),
+        },
+        rhs=data,
+    )
 
 
 def conservative_rows(
@@ -308,7 +335,7 @@ def neumann_rows(
     operator: sp.csr_matrix | None = None,
     volumes: NDArray[np.float64] | None = None,
     areas: NDArray[np.float64] | None = None,
-) -> tuple[sp.csr_matrix, dict[str, Any]]:
+) -> NeumannRows:
     """The Neumann rows R (n_N, N) with R p ~ q_N by ``method`` ("quadratic", "sph", "positive",
     or "conservative": the rows of the assembled scheme ``operator``, :func:`conservative_rows`)."""
     if method not in NEUMANN_ROWS:
@@ -320,5 +347,7 @@ def neumann_rows(
             raise ValueError(
                 "neumann_rows='conservative' needs the assembled operator (matrix_free=False)"
             )
-        return conservative_rows(problem, operator, volumes, areas), {"neumann_rows": method}
-    return flux_rows(problem, geometry, method), {"neumann_rows": method}
+        return NeumannRows(
+            conservative_rows(problem, operator, volumes, areas), {"neumann_rows": method}
+        )
+    return NeumannRows(flux_rows(problem, geometry, method), {"neumann_rows": method})

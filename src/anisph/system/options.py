@@ -12,7 +12,6 @@ keyword that contradicts it.
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import math
 from collections.abc import Mapping
 from typing import Any, TypeVar
@@ -20,22 +19,11 @@ from typing import Any, TypeVar
 import numpy as np
 
 from ..core.cloud import DEFAULT_ETA, ParticleCloud
-from ..core.kernels import KERNELS, Kernel, get_kernel
-from ..core.sph import GRADIENTS, Geometry
-from ..operators import AUTO, DEFAULT_SCHEME, scheme_module
-from .flux import FLUXES
-from .neumann import NEUMANN_ROWS
+from ..core.kernels import DEFAULT_KERNEL, KERNELS, Kernel, get_kernel
+from ..core.sph import DEFAULT_GRADIENT, GRADIENTS, Geometry
+from ..operators import AUTO, DEFAULT_SCHEME, SCHEMES, check_name, get_scheme
+from ..operators.base import FLUXES, NEUMANN_ROWS
 from .solvers import KRYLOV, SOLVERS
-
-DEFAULT_GRADIENT = "quadratic"
-"""The <grad p> of the correction terms and the Neumann rows in :func:`anisph.solve`: the local
-least-squares fit exact for quadratic p (``"sph"``: the talk's corrected SPH gradient, exact for
-linear p only; see the README's "one choice that is ours")."""
-
-DEFAULT_FLUX = "quadratic"
-"""The gradient of the flux reconstruction u = -M <grad p> in :func:`anisph.solve`."""
-
-SCHEME_FIXED_PARAMETERS = ("geometry", "mobility", "info", "progress")
 
 
 class FrozenOptions(dict):
@@ -53,20 +41,6 @@ class FrozenOptions(dict):
         return (type(self), (dict(self),))
 
 
-"""Parameters of a scheme's ``assemble`` that are not scheme options."""
-
-
-def scheme_options(scheme: str) -> tuple[tuple[str, ...], bool]:
-    """The option names the scheme's ``assemble`` accepts, and whether it takes any keyword
-    (``**options``)."""
-    parameters = inspect.signature(scheme_module(scheme).assemble).parameters
-    kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
-    names = tuple(
-        k for k, p in parameters.items() if k not in SCHEME_FIXED_PARAMETERS and p.kind in kinds
-    )
-    return names, any(p.kind == inspect.Parameter.VAR_KEYWORD for p in parameters.values())
-
-
 @dataclasses.dataclass(frozen=True)
 class Discretisation:
     """How a problem is discretised.
@@ -75,28 +49,33 @@ class Discretisation:
     ----------
     scheme : one of :data:`anisph.SCHEMES`, or "auto" (default: chosen from the medium and the
         cloud by :func:`anisph.operators.auto.choose` when the problem is solved)
-    eta : h / dx, the smoothing length in units of the spacing (support radius 2h; default 2.0)
-    kernel : "cubic", "wendland" or a :class:`~anisph.kernels.Kernel`
-    gradient : the <grad p> of the scheme's correction terms, "quadratic" (default) or "sph"
+    eta : h / dx, the smoothing length in units of the spacing (support radius 2h; default
+        :data:`anisph.core.cloud.DEFAULT_ETA`)
+    kernel : "cubic" (default), "wendland" or a :class:`~anisph.core.kernels.Kernel`
+    gradient : the <grad p> of the scheme's correction terms, "quadratic" (default,
+        :data:`anisph.core.sph.DEFAULT_GRADIENT`) or "sph"
     flux : the flux reconstruction: u = -M <grad p> with the gradient "quadratic" or "sph", or
-        "pairs" (from the scheme's pair fluxes, :mod:`anisph.system.flux`); None: the scheme's
-        ``DEFAULT_FLUX`` if it has one (voronoi: "pairs"), else "quadratic"
-    neumann_rows : the Neumann flux rows, "quadratic", "sph", "positive", "conservative", or None
-        for the scheme's ``DEFAULT_NEUMANN_ROWS`` (voronoi: "conservative") or else ``gradient``
-    options : the scheme's own options (e.g. ``{"mean": "arithmetic"}``)
-        Checked against the scheme's ``assemble``.
+        "pairs" (from the scheme's pair fluxes, :mod:`anisph.system.flux`); None (default): the
+        scheme's own (its ``capabilities.default_flux``: voronoi "pairs", the others
+        "quadratic"), resolved when the scheme is known (:attr:`flux_method`)
+    neumann_rows : the Neumann flux rows, "quadratic", "sph", "positive", "conservative"; None
+        (default): the scheme's own (``capabilities.default_neumann_rows``: voronoi
+        "conservative", mfdm "positive") or else ``gradient`` (:attr:`rows`)
+    options : the scheme's own options (e.g. ``{"mean": "arithmetic"}``): the fields of its
+        ``Options`` dataclass (:meth:`anisph.operators.base.Scheme.options`), checked here; with
+        "auto", against the chosen scheme when the problem is solved
     """
 
     scheme: str = DEFAULT_SCHEME
     eta: float = DEFAULT_ETA
-    kernel: str | Kernel = "cubic"
+    kernel: str | Kernel = DEFAULT_KERNEL
     gradient: str = DEFAULT_GRADIENT
     flux: str | None = None
     neumann_rows: str | None = None
     options: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        scheme_module(self.scheme)
+        check_name(self.scheme)
         if isinstance(self.eta, bool) or not isinstance(
             self.eta, (int, float, np.integer, np.floating)
         ):
@@ -115,10 +94,6 @@ class Discretisation:
             raise ValueError(
                 f"gradient must be one of {', '.join(GRADIENTS)}, got {self.gradient!r}"
             )
-        if self.flux is None and self.scheme != AUTO:
-            # A scheme may name the flux that suits it (voronoi: its face fluxes).
-            module = scheme_module(self.scheme)
-            object.__setattr__(self, "flux", getattr(module, "DEFAULT_FLUX", DEFAULT_FLUX))
         if self.flux is not None and self.flux not in FLUXES:
             raise ValueError(f"flux must be one of {', '.join(FLUXES)}, got {self.flux!r}")
         if self.neumann_rows is not None and self.neumann_rows not in NEUMANN_ROWS:
@@ -129,13 +104,17 @@ class Discretisation:
             raise TypeError(
                 f"options must be a mapping of scheme options, got {type(self.options).__name__}"
             )
-        accepted, open_ended = scheme_options(self.scheme)
-        for key in self.options:
-            if key not in accepted and not open_ended:
-                raise ValueError(
-                    f"scheme {self.scheme!r} has no option {key!r}; its options: "
-                    f"{', '.join(accepted) or 'none'}"
-                )
+        if self.scheme == AUTO:
+            known = {name for s in SCHEMES for name in get_scheme(s).option_names()}
+            for key in self.options:
+                if key not in known:
+                    raise ValueError(
+                        f"no scheme has an option {key!r} (scheme 'auto'); the schemes' options: "
+                        f"{', '.join(sorted(known))}"
+                    )
+        else:
+            # Checked now: a wrong option should fail where it is given, not at the solve.
+            get_scheme(self.scheme).options(self.options)
         object.__setattr__(self, "options", FrozenOptions(self.options))
 
     @property
@@ -143,12 +122,31 @@ class Discretisation:
         return self.kernel if isinstance(self.kernel, str) else self.kernel.name
 
     @property
-    def rows(self) -> str:
-        """The Neumann rows in effect: ``neumann_rows``, or when that is None the scheme's own
-        (voronoi: "conservative") or else ``gradient``."""
+    def scheme_options(self) -> Any:
+        """The scheme's typed options (its ``Options`` dataclass) from :attr:`options`;
+        ValueError for "auto" (resolve the scheme first)."""
+        return get_scheme(self.scheme).options(self.options)
+
+    @property
+    def flux_method(self) -> str | None:
+        """The flux reconstruction in effect: ``flux``, or when that is None the scheme's own;
+        None while the scheme is "auto"."""
+        if self.flux is not None:
+            return self.flux
+        if self.scheme == AUTO:
+            return None
+        return get_scheme(self.scheme).capabilities.default_flux
+
+    @property
+    def rows(self) -> str | None:
+        """The Neumann rows in effect: ``neumann_rows``, or when that is None the scheme's own or
+        else ``gradient``; None while the scheme is "auto" and none is named."""
         if self.neumann_rows is not None:
             return self.neumann_rows
-        return getattr(scheme_module(self.scheme), "DEFAULT_NEUMANN_ROWS", self.gradient)
+        if self.scheme == AUTO:
+            return None
+        own = get_scheme(self.scheme).capabilities.default_neumann_rows
+        return self.gradient if own is None else own
 
     def geometry(self, cloud: ParticleCloud) -> Geometry:
         """The :class:`Geometry` of ``cloud`` this discretisation needs (pairs at 2h, its kernel
@@ -191,12 +189,12 @@ class Discretisation:
                 )
 
     def summary(self) -> dict[str, Any]:
-        """JSON-ready fields (the kernel by name, the Neumann rows in effect)."""
+        """JSON-ready fields (the kernel by name; the flux and the Neumann rows in effect, None
+        while the scheme is "auto")."""
         out = dataclasses.asdict(self)
         out["kernel"] = self.kernel_name
-        if self.scheme != AUTO:
-            # The rows in effect (a scheme's own default when none was given).
-            out["neumann_rows"] = self.rows
+        out["flux"] = self.flux_method
+        out["neumann_rows"] = self.rows
         out["options"] = dict(self.options)
         return out
 

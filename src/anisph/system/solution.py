@@ -7,10 +7,11 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from ..core.sph import Geometry
 from .problem import Problem
+from .selection import Where, selected
 
 
 class Solution:
@@ -25,6 +26,7 @@ class Solution:
     rhs : (N,) right-hand side b
     flux_operator : CSR (N d, N) F with flux.ravel() == F @ pressure (rows I d + a)
     info : dict of scheme, eta, kernel, h, sizes, timings (s), solver, iterations, residual
+    volumes : (N,) the volumes V_I the scheme used (its own cells for voronoi, else the cloud's)
     outflow : (N,) Q_I = V_I (g_I + (L_h p_h)_I), the flux leaving the domain through particle I
         The residual of the scheme's own row at I (theory §11): zero at unknown particles (to the
         solver's tolerance); at a Dirichlet particle the reaction of its row, at a Neumann one
@@ -49,6 +51,7 @@ class Solution:
         flux_operator: sp.csr_matrix | Callable[[], sp.csr_matrix],
         info: dict[str, Any] | None = None,
         outflow: NDArray[np.float64] | None = None,
+        volumes: NDArray[np.float64] | None = None,
     ) -> None:
         self.problem = problem
         self.geometry = geometry
@@ -57,6 +60,7 @@ class Solution:
         self.rhs = rhs
         self.info = {} if info is None else info
         self.outflow = outflow
+        self.volumes = problem.cloud.volumes if volumes is None else volumes
         self._built = {"matrix": matrix, "flux_operator": flux_operator}
 
     def _get(self, name: str) -> sp.csr_matrix:
@@ -73,9 +77,7 @@ class Solution:
     def flux_operator(self) -> sp.csr_matrix:
         return self._get("flux_operator")
 
-    def boundary_flux(
-        self, where: str | ArrayLike | Callable[[NDArray[np.float64]], ArrayLike]
-    ) -> float:
+    def boundary_flux(self, where: Where) -> float:
         """The total outward flux sum_(I in where) Q_I through the selected particles
         (:attr:`outflow`): a well's rate, a face's inflow.
 
@@ -83,47 +85,17 @@ class Solution:
         ----------
         where : "dirichlet", "neumann", "boundary", a boolean mask (N,), an array of particle
             indices, or a callable(points) returning a mask
-            Positive values leave the domain (a producer, an outlet), negative ones enter it.
+            (:func:`~anisph.system.selection.selected`). Positive values leave the domain (a
+            producer, an outlet), negative ones enter it.
         """
         if self.outflow is None:
             raise ValueError("this solution carries no outflow (it was not built by solve())")
-        problem = self.problem
-        named = {
-            "dirichlet": problem.dirichlet_mask,
-            "neumann": problem.neumann_mask,
-            "boundary": ~problem.unknown_mask,
-        }
-        if isinstance(where, str):
-            if where not in named:
-                raise ValueError(
-                    f"where must be {', '.join(map(repr, named))}, a mask, indices or a "
-                    f"callable, got {where!r}"
-                )
-            mask = named[where]
-        else:
-            raw = np.asarray(where(self.cloud.points) if callable(where) else where)
-            if raw.dtype == bool:
-                if raw.shape != (self.cloud.n,):
-                    raise ValueError(
-                        f"where: a mask must have shape ({self.cloud.n},), got {raw.shape}"
-                    )
-                mask = raw
-            elif np.issubdtype(raw.dtype, np.integer):
-                if raw.size and (raw.min() < 0 or raw.max() >= self.cloud.n):
-                    raise ValueError(f"where: particle indices must lie in 0..{self.cloud.n - 1}")
-                mask = np.zeros(self.cloud.n, dtype=bool)
-                mask[raw] = True
-            else:
-                raise TypeError(f"where must be a boolean mask or integer indices, got {raw.dtype}")
-        selected = self.outflow[mask]
-        if np.isnan(selected).any():
-            k = int(np.flatnonzero(mask)[np.argmax(np.isnan(selected))])
-            raise ValueError(
-                f"boundary_flux: scheme {self.scheme!r} has no row of its own at particle {k} "
-                "(it assembles the unknown particles' rows only), so its flux there is not "
-                "defined; use a scheme with pair fluxes (brookshaw) for boundary and well rates"
-            )
-        return float(selected.sum())
+        mask = selected(where, self.problem)
+        chosen = self.outflow[mask]
+        if np.isnan(chosen).any():
+            k = int(np.flatnonzero(mask)[np.argmax(np.isnan(chosen))])
+            raise undefined_outflow(self.scheme, f"particle {k}")
+        return float(chosen.sum())
 
     @property
     def cloud(self) -> Any:
@@ -139,3 +111,13 @@ class Solution:
             f"Solution({self.scheme}, n={self.cloud.n}, solver={self.info.get('solver')}, "
             f"residual={residual:.2g})"
         )
+
+
+def undefined_outflow(scheme: str, where: str) -> ValueError:
+    """The error of a boundary flux summed over particles ``where`` at which ``scheme`` has no row
+    of its own (NaN outflow: mfdm)."""
+    return ValueError(
+        f"boundary_flux: scheme {scheme!r} has no row of its own at {where} (it assembles the "
+        "unknown particles' rows only), so its flux there is not defined; use a scheme with pair "
+        "fluxes (brookshaw) for boundary and well rates"
+    )

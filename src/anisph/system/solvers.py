@@ -24,6 +24,7 @@ import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from ..core import compiled
+from ..core.compiled.filtered import filtered_csr
 from ..core.exceptions import SolverError
 
 DIRECT_MAX_NNZ = 600_000
@@ -163,26 +164,48 @@ def solve_linear(
     info["residual_floor"] = floor
     if not residual <= max(tol, floor):
         history = info["residuals"] + [residual]
-        advice = (
-            "a larger maxiter or a looser tol, or solver='direct' (up to a few 1e5 particles)"
-            if info["solver"] != "direct"
-            else "a looser tol, or check that the problem determines p (boundary data on a "
-            "connected cloud)"
-        )
-        stalled = (
-            "; a residual that stalls near 1 means the discrete operator itself is unstable for "
-            "this medium (jumps of M: scheme='voronoi' is conservative and monotone at any "
-            "contrast)"
-            if residual > 0.1
-            else ""
-        )
         raise SolverError(
             f"{info['solver']} solve did not reach tol={tol:g}: true relative residual "
-            f"{residual:.3g} after {info['iterations']} iterations. Try {advice}{stalled}",
+            f"{residual:.3g} after {info['iterations']} iterations. "
+            + failure_advice(residual, direct=info["solver"] == "direct"),
             residuals=history,
             solver=info["solver"],
         )
     return x, info
+
+
+ITERATIVE_ADVICE = (
+    "a larger maxiter or a looser tol, or solver='direct' (up to a few 1e5 particles)"
+)
+"""What :func:`failure_advice` suggests after an iterative solve missed its tolerance."""
+
+
+def failure_advice(residual: float, direct: bool, iterative: str = ITERATIVE_ADVICE) -> str:
+    """What to try after a solve missed its tolerance with the true relative residual
+    ``residual``: "Try ..." (the end of a :class:`~anisph.core.exceptions.SolverError`'s message).
+
+    Parameters
+    ----------
+    residual : ||b - A x|| / ||b|| reached; above 0.1 the advice adds that a stalled residual
+        points at the discrete operator rather than at the solver
+    direct : the solve was a factorisation (its failure means data, not iterations)
+    iterative : the alternatives of an iterative solve (the distributed solver's name PETSc's
+        options)
+    """
+    advice = (
+        iterative
+        if not direct
+        else "a looser tol, or check that the problem determines p (boundary data on a "
+        "connected cloud)"
+    )
+    stalled = (
+        "; a residual that stalls near 1 means the discrete operator itself is unstable for "
+        "this medium (jumps of M: scheme='voronoi' is conservative and monotone at any "
+        "contrast)"
+        if residual > 0.1
+        else ""
+    )
+    return f"Try {advice}{stalled}"
 
 
 FLOOR_MIN_TOL = 1e-12
@@ -204,7 +227,7 @@ def filtered_matrix(A: sp.csr_matrix, theta: float) -> sp.csr_matrix:
     diagonal (row sums kept)."""
     A = sp.csr_matrix(A)
     if compiled.enabled():
-        indptr, indices, data = compiled.filtered_csr(A.indptr, A.indices, A.data, theta)
+        indptr, indices, data = filtered_csr(A.indptr, A.indices, A.data, theta)
         out = sp.csr_matrix((data, indices, indptr), shape=A.shape)
         # Sorted rows on both paths: pyamg's aggregation follows the column order (measured, 1e5
         # seed system: 19 GMRES iterations sorted, 21-23 in accumulation orders).

@@ -1,0 +1,259 @@
+"""The geometry of the built-in kernels, compiled: W and F evaluated pair by pair from the points.
+
+Moments, the least-squares normal matrices diagonalised per particle, both gradient weights and
+the spherical coefficients of :mod:`anisph.operators.schwaiger`, so that neither offsets nor kernel
+values are stored (:meth:`anisph.core.sph.Geometry.fused_kernel` gives the ``kernel`` tuple of
+every function here).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import runtime
+from .inverses import _jacobi_inverse
+from .shapes import _monomials, _offset, _shape
+
+
+def pair_moments(
+    indptr: NDArray[np.int64],
+    j: NDArray[np.integer],
+    points: NDArray[np.float64],
+    volumes: NDArray[np.float64],
+    h: float,
+    kernel: tuple[int, float, float],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Gamma_I = sum_J V_J F_IJ x_IJ (x) x_IJ (N, d, d) and N_I = sum_J V_J F_IJ x_IJ (N, d), x and
+    F evaluated per pair.
+
+    ``kernel`` is (code of :data:`~anisph.core.compiled.shapes.KERNEL_CODES`, sigma / h^d, -sigma /
+    h^(d + 2)) (see :meth:`anisph.core.sph.Geometry.fused_kernel`).
+    """
+    code, _, sf = kernel
+    n, d = points.shape
+    gamma, first = np.zeros((n, d, d)), np.zeros((n, d))
+    runtime.in_threads(
+        _moments,
+        n,
+        indptr,
+        j,
+        np.ascontiguousarray(points),
+        volumes,
+        float(h),
+        code,
+        sf,
+        gamma,
+        first,
+    )
+    return gamma, first
+
+
+def least_squares_inverse_rows(
+    indptr: NDArray[np.int64],
+    j: NDArray[np.integer],
+    points: NDArray[np.float64],
+    volumes: NDArray[np.float64],
+    h: float,
+    kernel: tuple[int, float, float],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The first d rows of A_I^{-1} (N, d, k) and lambda_min / lambda_max of A_I (N,), A_I = sum_J
+    V_J W_IJ phi_IJ phi_IJ^T.
+
+    phi = (s, s_a s_b for a <= b), s = x_IJ / h, k = d (d + 3) / 2: the least-squares normal
+    matrices, each formed, diagonalised (Jacobi, as
+    :func:`~anisph.core.compiled.inverses.symmetric_inverse`) and dropped in one pass, so
+    that neither (N, k, k) stack is stored (1.3 GB at 1e6 particles in 3D); only the gradient
+    rows of the inverse enter the weights.
+    """
+    code, sw, _ = kernel
+    n, d = points.shape
+    k = d * (d + 3) // 2
+    inv, ratio = np.empty((n, d, k)), np.empty(n)
+    runtime.in_threads(
+        _normal_inverse,
+        n,
+        indptr,
+        j,
+        np.ascontiguousarray(points),
+        volumes,
+        float(h),
+        code,
+        sw,
+        k,
+        inv,
+        ratio,
+    )
+    return inv, ratio
+
+
+def gradient_weights(
+    indptr: NDArray[np.int64],
+    j: NDArray[np.integer],
+    points: NDArray[np.float64],
+    volumes: NDArray[np.float64],
+    h: float,
+    kernel: tuple[int, float, float],
+    method: str,
+    inverse: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Gradient weights w_IJ (P, d): "sph" V_J F_IJ C_I^{-T} x_IJ (``inverse`` C_I^{-1}, (N, d, d));
+    "quadratic" V_J W_IJ / h (A_I^{-1} phi_IJ)[:d] (``inverse``: the first d rows of A_I^{-1}, (N,
+    d, k), :func:`least_squares_inverse_rows`)."""
+    code, sw, sf = kernel
+    pts = np.ascontiguousarray(points)
+    if method == "sph":
+        rows, factor = np.ascontiguousarray(np.swapaxes(inverse, 1, 2)), sf
+    else:
+        rows, factor = np.ascontiguousarray(inverse), sw / h
+    out = np.empty((len(j), pts.shape[1]))
+    runtime.in_threads(
+        _gradient_weights,
+        len(indptr) - 1,
+        indptr,
+        j,
+        pts,
+        volumes,
+        float(h),
+        code,
+        float(factor),
+        method == "quadratic",
+        rows,
+        out,
+    )
+    return out
+
+
+def spherical_pairs(
+    indptr: NDArray[np.int64],
+    j: NDArray[np.integer],
+    points: NDArray[np.float64],
+    volumes: NDArray[np.float64],
+    h: float,
+    kernel: tuple[int, float, float],
+    m: NDArray[np.float64],
+    harmonic: bool,
+    kappa: NDArray[np.float64],
+    moment: NDArray[np.float64],
+    weights: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """a_IJ = kappa_I (V_J c_IJ F_IJ - moment_I . w_IJ), (P,): c_IJ = 4 m_I m_J / (m_I + m_J)
+    (harmonic) or m_I + m_J.
+
+    Empty ``moment`` and ``weights`` (shape (0, d)) drop the moment term.
+    """
+    code, _, sf = kernel
+    out = np.empty(len(j))
+    runtime.in_threads(
+        _spherical,
+        len(indptr) - 1,
+        indptr,
+        j,
+        np.ascontiguousarray(points),
+        volumes,
+        float(h),
+        code,
+        sf,
+        m,
+        harmonic,
+        kappa,
+        np.ascontiguousarray(moment),
+        weights,
+        out,
+    )
+    return out
+
+
+@runtime.jit_kernel
+def _moments(lo, hi, indptr, j, pts, vol, h, code, sf, gamma, first):  # pragma: no cover - compiled
+    dim = pts.shape[1]
+    x = np.empty(dim)
+    for i in range(lo, hi):
+        for e in range(indptr[i], indptr[i + 1]):
+            b = j[e]
+            r = _offset(pts, i, b, x)
+            vf = vol[b] * (sf * _shape(r / h, code, dim)[1])
+            for a in range(dim):
+                first[i, a] += vf * x[a]
+                for c in range(a, dim):
+                    gamma[i, a, c] += vf * x[a] * x[c]
+        for a in range(dim):
+            for c in range(a):
+                gamma[i, a, c] = gamma[i, c, a]
+
+
+@runtime.jit_kernel
+def _normal_inverse(
+    lo, hi, indptr, j, pts, vol, h, code, sw, k, inv, ratio
+):  # pragma: no cover - compiled
+    dim = pts.shape[1]
+    x = np.empty(dim)
+    phi = np.empty(k)
+    a = np.empty((k, k))
+    v = np.empty((k, k))
+    for i in range(lo, hi):
+        for m in range(k):
+            for q in range(k):
+                a[m, q] = 0.0
+        for e in range(indptr[i], indptr[i + 1]):
+            b = j[e]
+            r = _offset(pts, i, b, x)
+            omega = vol[b] * (sw * _shape(r / h, code, dim)[0])
+            _monomials(x, h, phi, dim)
+            for m in range(k):
+                wm = omega * phi[m]
+                for q in range(m, k):
+                    a[m, q] += wm * phi[q]
+        for m in range(k):
+            for q in range(m):
+                a[m, q] = a[q, m]
+        ratio[i] = _jacobi_inverse(a, v, inv[i])
+
+
+@runtime.jit_kernel
+def _gradient_weights(
+    lo, hi, indptr, j, pts, vol, h, code, factor, quadratic, rows, out
+):  # pragma: no cover - compiled
+    # w_IJ = factor V_J K(r_IJ) rows_I phi_IJ: K = W and phi the monomials (quadratic), or
+    # K = F and phi = x_IJ (sph, rows = C_I^{-T}).
+    dim = pts.shape[1]
+    k = rows.shape[2]
+    x = np.empty(dim)
+    phi = np.empty(k)
+    for i in range(lo, hi):
+        for e in range(indptr[i], indptr[i + 1]):
+            b = j[e]
+            r = _offset(pts, i, b, x)
+            value, dfz = _shape(r / h, code, dim)
+            scale = vol[b] * factor * (value if quadratic else dfz)
+            if quadratic:
+                _monomials(x, h, phi, dim)
+            else:
+                for a in range(dim):
+                    phi[a] = x[a]
+            for a in range(dim):
+                v = 0.0
+                for m in range(k):
+                    v += rows[i, a, m] * phi[m]
+                out[e, a] = scale * v
+
+
+@runtime.jit_kernel
+def _spherical(
+    lo, hi, indptr, j, pts, vol, h, code, sf, m, harmonic, kappa, moment, w, out
+):  # pragma: no cover - compiled
+    dim = pts.shape[1]
+    with_moment = len(moment) > 0
+    x = np.empty(dim)
+    for i in range(lo, hi):
+        mi = m[i]
+        for e in range(indptr[i], indptr[i + 1]):
+            b = j[e]
+            r = _offset(pts, i, b, x)
+            mj = m[b]
+            c = 4.0 * mi * mj / (mi + mj) if harmonic else mi + mj
+            v = c * (vol[b] * (sf * _shape(r / h, code, dim)[1]))
+            if with_moment:
+                for a in range(dim):
+                    v -= moment[i, a] * w[e, a]
+            out[e] = v * kappa[i]
