@@ -133,14 +133,12 @@ def test_bad_arguments_exit_2(tmp_path, capsys, argv, message):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--kernel", "box"], "argument --kernel: invalid choice: 'box'"),
-        (["--solver", "magic"], "argument --solver: invalid choice: 'magic'"),
+        (["--kernel", "box"], "kernel 'box' is unknown"),
+        (["--solver", "magic"], "solver must be one of"),
     ],
 )
 def test_names_outside_the_choices_exit_2(tmp_path, capsys, argv, message):
-    with pytest.raises(SystemExit) as exc:
-        main(["fvca5", *argv, "-o", str(tmp_path / "x"), "-q"])
-    assert exc.value.code == 2
+    assert main(["fvca5", *argv, "-o", str(tmp_path / "x"), "-q"]) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
 

@@ -73,17 +73,15 @@ def add_discretisation_arguments(parser: argparse.ArgumentParser, gradients: boo
     parser.add_argument(
         "--kernel",
         default=None,
-        choices=tuple(KERNELS),
-        help=f"kernel (default {library_default(Discretisation, 'kernel')})",
+        help=f"kernel: {', '.join(KERNELS)} (default {library_default(Discretisation, 'kernel')})",
     )
     if gradients:
         parser.add_argument(
             "--flux",
             default=None,
-            choices=FLUXES,
-            help="flux reconstruction: quadratic or sph (-M <grad p> with that gradient) or pairs "
-            "(the scheme's pair fluxes) (default: the scheme's own, pairs for voronoi, quadratic "
-            "for the others)",
+            help=f"flux reconstruction, one of {', '.join(FLUXES)}: -M <grad p> with that "
+            "gradient, or the scheme's pair fluxes (default: the scheme's own, pairs for "
+            "voronoi, quadratic for the others)",
         )
         parser.add_argument(
             "--gradient",
@@ -109,8 +107,7 @@ def add_solver_arguments(
         parser.add_argument(
             "--solver",
             default=None,
-            choices=SOLVERS,
-            help=f"linear solver (default {defaults.solver})",
+            help=f"linear solver: {', '.join(SOLVERS)} (default {defaults.solver})",
         )
     if tol:
         parser.add_argument(
@@ -177,9 +174,12 @@ def discretisation(args: argparse.Namespace, scheme: str, **changes: Any) -> Dis
 def solver_options(args: argparse.Namespace) -> dict[str, Any]:
     """The solver options given on the command line (those :func:`add_solver_arguments` added),
     as keywords of the library functions: the ones not given are left to them."""
-    return {
+    given = {
         key: getattr(args, key) for key in ("solver", "tol") if getattr(args, key, None) is not None
     }
+    with arguments():
+        SolverOptions(**given)
+    return given
 
 
 def parse_levels(text: str) -> list[int]:

@@ -52,7 +52,7 @@ READ_FORMATS = (".csv", ".npz", ".vtu", ".vtp", ".vtk", ".typ1")
 
 AXES = "xyz"
 
-T = TypeVar("T")
+_T = TypeVar("_T")
 
 NPZ_POINTS = "points"
 """The array of an .npz archive that holds the particles' coordinates, (N, d) or (N,) in 1D."""
@@ -443,7 +443,7 @@ def _read_npz(path: Path) -> ParticleCloud:
     return _build(path, points, arrays, spacing=spacing)
 
 
-def npz_names(path: Path, arrays: Mapping[str, T]) -> dict[str, T]:
+def npz_names(path: Path, arrays: Mapping[str, _T]) -> dict[str, _T]:
     """The entries of ``arrays`` (by the array names of the archive ``path``) under the names
     :func:`read_cloud` reads: each name of :data:`NPZ_ALIASES` renamed.
 
