@@ -1,8 +1,8 @@
 """Particle data in and out: solutions and clouds to VTU, CSV and NPZ; clouds from CSV, NPZ, VTK
 files and meshes.
 
-Point data written for a :class:`~anisph.solution.Solution` (the names :func:`read_cloud` gives
-back):
+Point data written for a :class:`~anisph.system.solution.Solution` (the names
+:func:`read_cloud` gives back):
 
 - ``volume`` (V_I), ``boundary`` (0/1), ``normal`` (outward unit normals, if the cloud has them);
 - ``pressure`` p_h, ``flux`` u_h = -M <grad p_h> (vector), ``mobility`` M_I (tensor);
@@ -48,7 +48,8 @@ WRITE_FORMATS = (".vtu", ".csv", ".npz")
 """Suffixes :func:`write` understands."""
 
 READ_FORMATS = (".csv", ".npz", ".vtu", ".vtp", ".vtk", ".typ1")
-"""Suffixes :func:`read_cloud` understands (``.typ1``: an FVCA5 mesh, see :mod:`anisph.fvca5`)."""
+"""Suffixes :func:`read_cloud` understands (``.typ1``: an FVCA5 mesh, see
+:mod:`anisph.io.fvca5`)."""
 
 AXES = "xyz"
 

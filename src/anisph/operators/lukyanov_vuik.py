@@ -5,8 +5,9 @@
     (L^D p)_I = sum_J V_J (M^D_J <grad p>_J - M^D_I <grad p>_I) . g~_IJ,   L^D = D blockdiag(M^D) G.
 
 L^S is the Schwaiger operator with the harmonic pair mean c_IJ. L^D reaches neighbours of neighbours
-(4h) and is assembled with one sparse product, or applied without a matrix (:func:`operator`,
-:class:`anisph.operators.two_step.TwoStepOperator`); for an isotropic field (M^D = 0) it is skipped.
+(4h) and is assembled with one sparse product, or applied without a matrix
+(:meth:`LukyanovVuik.operator`, :class:`anisph.operators.two_step.TwoStepOperator`); for an
+isotropic field (M^D = 0) it is skipped.
 L^S must stay: the two-step operator alone annihilates the lattice checkerboard mode (odd-even
 decoupling, see :mod:`anisph.operators.two_step`), the kernel-sum spherical part damps it. The
 N-term of L^S and the many small entries of L^D carry both signs: -L is not an M-matrix.

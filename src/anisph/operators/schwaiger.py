@@ -3,10 +3,10 @@
     (L p)_I = kappa_I [ sum_J V_J c_IJ F_IJ (p_J - p_I) - 2 m_I N_I . <grad p>_I ],
     kappa_I = d / tr Gamma_I,   N_I = sum_J V_J F_IJ x_IJ,
 
-with m = tr M / d and c_IJ the pair mean of :func:`anisph.tensors.pair_coefficient`. kappa removes
-the lattice bias of Brookshaw, the N-term its first-moment error next to a truncated support. The
-N-term uses 2 m_I N_I, not the c-weighted moment, so that the physical grad m . grad p carried by
-c_IJ survives for variable m. The N-term has no sign: the M-matrix property is lost. The
+with m = tr M / d and c_IJ the pair mean of :func:`anisph.core.tensors.pair_coefficient`. kappa
+removes the lattice bias of Brookshaw, the N-term its first-moment error next to a truncated
+support. The N-term uses 2 m_I N_I, not the c-weighted moment, so that the physical grad m . grad p
+carried by c_IJ survives for variable m. The N-term has no sign: the M-matrix property is lost. The
 normalised-only variant (kappa, no N-term) keeps it but keeps the first-moment error too.
 """
 

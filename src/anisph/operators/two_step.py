@@ -2,12 +2,12 @@
 
     (L p)_I = <div(M <grad p>)>_I = sum_J V_J (M_J <grad p>_J - M_I <grad p>_I) . g~_IJ,
 
-with the corrected gradient G and divergence D of :class:`anisph.sph.Geometry`. It is consistent
-(second order on a lattice), but its stencil reaches neighbours of neighbours (4h) and it suffers
-odd-even decoupling: on a lattice the checkerboard mode (-1)^(i+j+...) has <grad p> = 0 at every
-particle with a full, symmetric neighbourhood, so L annihilates it (a spurious null mode), and the
-scheme oscillates and diverges on distorted clouds. Do not use it for solving; it is here to show
-why Lukyanov-Vuik keeps the spherical kernel-sum part.
+with the corrected gradient G and divergence D of :class:`anisph.core.sph.Geometry`. It is
+consistent (second order on a lattice), but its stencil reaches neighbours of neighbours (4h) and it
+suffers odd-even decoupling: on a lattice the checkerboard mode (-1)^(i+j+...) has <grad p> = 0 at
+every particle with a full, symmetric neighbourhood, so L annihilates it (a spurious null mode), and
+the scheme oscillates and diverges on distorted clouds. Do not use it for solving; it is here to
+show why Lukyanov-Vuik keeps the spherical kernel-sum part.
 
 The product S + D blockdiag(T) G also carries the deviatoric part of Lukyanov-Vuik, assembled
 (:func:`two_step_matrix`) or applied without a matrix (:class:`TwoStepOperator`). Assembled it has
@@ -46,7 +46,7 @@ def two_step_matrix(
     H = blockdiag(T) G has the pattern of G: its weights are T_I w_IJ, so it is built directly
     from the pair list. ``plus`` holds the pair coefficients s_IJ (P,) of a difference stencil
     (S p)_I = sum_J s_IJ (p_J - p_I) (the spherical part of Lukyanov-Vuik), added in the same
-    pass; None means S = 0. With numba (:mod:`anisph.compiled`) the product runs row by row, in
+    pass; None means S = 0. With numba (:mod:`anisph.core.compiled`) the product runs row by row, in
     parallel, on the pair list itself; otherwise scipy's D @ H. Column indices of the result are
     not sorted (either product leaves them in accumulation order).
     """
@@ -116,10 +116,10 @@ class TwoStepOperator(spla.LinearOperator):
         Pair coefficients s_IJ of a difference stencil S added to the product (the spherical part);
         None means S = 0.
 
-    With numba (:mod:`anisph.compiled`) a product is one parallel sweep over the pairs where
-    neighbours are close in index (:attr:`anisph.neighbours.Pairs.bandwidth`), two passes otherwise;
-    without numba scipy multiplies G, D and S, built on first use. :meth:`tocsr` assembles the same
-    operator (:func:`two_step_matrix`), :meth:`compact` its 2h part.
+    With numba (:mod:`anisph.core.compiled`) a product is one parallel sweep over the pairs where
+    neighbours are close in index (:attr:`anisph.core.neighbours.Pairs.bandwidth`), two passes
+    otherwise; without numba scipy multiplies G, D and S, built on first use. :meth:`tocsr`
+    assembles the same operator (:func:`two_step_matrix`), :meth:`compact` its 2h part.
     """
 
     def __init__(

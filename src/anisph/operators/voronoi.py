@@ -600,8 +600,8 @@ def lattice_cells(
     lower: NDArray[np.float64],
     upper: NDArray[np.float64],
 ) -> bool:
-    """Whether :func:`assemble` takes box cells for these points (the nodes of a tensor grid,
-    missing at most edge and corner nodes, and S diagonal) instead of triangulating them."""
+    """Whether :meth:`Voronoi.assemble` takes box cells for these points (the nodes of a tensor
+    grid, missing at most edge and corner nodes, and S diagonal) instead of triangulating them."""
     return _rectilinear_faces(pts, metric, lower, upper) is not None
 
 

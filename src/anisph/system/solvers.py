@@ -4,11 +4,12 @@
 - ``"amg"``: pyamg smoothed aggregation (restriction P^T, :data:`AMG_SYMMETRY`), built on A less its
   weak off-diagonals (:func:`filtered_matrix`), one W-cycle as the preconditioner of GMRES (default)
   or BiCGSTAB on A itself — the matrices of the corrected schemes are not symmetric. A matrix-free A
-  (a LinearOperator, :mod:`anisph.matrix_free`) comes with the matrix the hierarchy is built on.
+  (a LinearOperator, :class:`~anisph.system.boundary.SystemOperator`) comes with the matrix the
+  hierarchy is built on.
 - ``"auto"``: direct while nnz(A) <= :data:`DIRECT_MAX_NNZ`, AMG-Krylov above.
 
 Every solve computes ||b - A x|| / ||b|| afterwards; above ``tol`` it raises
-:class:`~anisph.exceptions.SolverError` with the residual history, never returns silently.
+:class:`~anisph.core.exceptions.SolverError` with the residual history, never returns silently.
 """
 
 from __future__ import annotations
@@ -83,9 +84,9 @@ def solve_linear(
     on A (``info["reduced"]``); otherwise s is ignored.
 
     ``preconditioner`` is the sparse matrix the AMG hierarchy is built on after
-    :func:`filtered_matrix` (default: A itself), or as it is with ``filtered``; a
-    LinearOperator ``A`` (a matrix-free system, :mod:`anisph.matrix_free`) needs one and is solved
-    with "amg" ("auto" means "amg" then). ``monitor`` receives the relative residual of every
+    :func:`filtered_matrix` (default: A itself), or as it is with ``filtered``; a LinearOperator
+    ``A`` (a matrix-free system, :class:`~anisph.system.boundary.SystemOperator`) needs one and is
+    solved with "amg" ("auto" means "amg" then). ``monitor`` receives the relative residual of every
     Krylov iteration (the one the method tracks: preconditioned for GMRES). Raises SolverError when
     the true relative residual ||b - A x|| / ||b|| exceeds ``tol``.
     """
