@@ -10,7 +10,7 @@ import json
 import pytest
 
 import anisph
-from anisph.analysis.convergence import convergence_study, talk_table
+from anisph.analysis.convergence import convergence_study, level_cloud, talk_table
 from anisph.analysis.irregularity import irregularity_study
 from anisph.cases import get_case
 from anisph.cli import build_parser, main
@@ -47,7 +47,7 @@ def test_options_of_the_library_fields_are_left_to_the_library(command):
 def test_the_output_flag_is_spelled_o_out(command):
     parser = build_parser()
     argv = [command, *COMMANDS[command]]
-    if any(a.dest in ("out",) for a in _subparser(parser, command)._actions):
+    if any(a.dest == "out" for a in _subparser(parser, command)._actions):
         args = parser.parse_args([*argv, "-o", "x"])
         assert args.out == "x"
         assert parser.parse_args([*argv, "--out", "y"]).out == "y"
@@ -82,10 +82,8 @@ def test_converge_gives_the_librarys_errors_on_the_layered_case(capsys):
         assert mine["e_p"] == pytest.approx(theirs.e_p, rel=1e-6, abs=1e-14)
 
 
-def test_the_library_solve_agrees_with_the_study_on_one_level():
+def test_the_library_solve_is_exact_on_the_layered_case():
     case = get_case("layered")
-    from anisph.analysis.convergence import level_cloud
-
     cloud = level_cloud(case, 20, "high", 0)
     errors = anisph.errors(anisph.solve(case.problem(cloud), scheme="voronoi"))
     assert errors["e_u"] <= 1e-8
@@ -96,7 +94,7 @@ def test_run_gives_the_librarys_table(tmp_path, capsys):
     capsys.readouterr()
     written = json.loads((tmp_path / "convergence.json").read_text())
     table = talk_table(levels=[8, 16])
-    rows = [row for row in written["table"]]
+    rows = written["table"]
     assert len(rows) == len(table.rows)
     for mine, theirs in zip(rows, table.rows, strict=True):
         assert mine["alpha_p"] == pytest.approx(theirs["alpha_p"], rel=1e-9)

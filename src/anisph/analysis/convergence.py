@@ -77,7 +77,7 @@ GOAL_HIGH = {"alpha_p": 1.85, "alpha_u": 1.75}
 """Our target on the highly distorted cloud, beyond the talk's floor (issue 5)."""
 
 DEFAULT_TABLE_LEVELS = (20, 40, 80)
-"""Levels of ``anisph run`` (run times in the README)."""
+"""Levels of ``anisph run`` (run times in the documentation's "Measured results")."""
 
 Progress = Callable[[str], Any] | Reporter
 

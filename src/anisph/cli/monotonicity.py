@@ -17,7 +17,6 @@ An option left out is left to the library: the defaults of
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import sys
 import time
@@ -27,21 +26,23 @@ from typing import Any
 from ..analysis import monotonicity as mono
 from ..analysis import sweep as sweeping
 from ..cases import bounded_cases
-from ..core.kernels import KERNELS
 from ..core.progress import Reporter
 from ..io.plotting import plot_violations, sweep_heatmap
 from ..operators import SCHEMES
 from ..operators.base import NEUMANN_ROWS
 from ..operators.positive import reduction
 from ..system.options import Discretisation, SolverOptions
-from ..system.solvers import SOLVERS
 from ._common import (
     UsageError,
+    add_discretisation_arguments,
     add_output_arguments,
+    add_solver_arguments,
     arguments,
     check_scheme,
     finite,
+    library_default,
     progress_printer,
+    solver_options,
     to_json,
 )
 
@@ -75,12 +76,6 @@ examples:
   anisph monotonicity --sweep --schemes brookshaw,lukyanov-vuik --ratios 1,100,1e4 --n 24
   anisph monotonicity --sweep --case wells -o results/wells-sweep
 """
-
-
-def library_default(cls: type, name: str) -> Any:
-    """The default of the field ``name`` of the dataclass ``cls``: what the library takes when the
-    option is left out (quoted in the help, never passed)."""
-    return next(f.default for f in dataclasses.fields(cls) if f.name == name)
 
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -133,25 +128,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         help=f"lattice intervals per axis, dx = 1/n (default {mono.DEFAULT_N}; {sweeping.SWEEP_N} "
         "with --sweep)",
     )
-    p.add_argument(
-        "--eta",
-        type=float,
-        default=None,
-        help="h / dx; the support radius is 2h (default "
-        f"{library_default(Discretisation, 'eta'):g})",
-    )
-    p.add_argument(
-        "--kernel",
-        default=None,
-        help=f"kernel: {' or '.join(KERNELS)} (default "
-        f"{library_default(Discretisation, 'kernel')})",
-    )
-    p.add_argument(
-        "--solver",
-        default=None,
-        help=f"linear solver: {', '.join(SOLVERS)} (default "
-        f"{library_default(SolverOptions, 'solver')}; with --sweep the sweep's own)",
-    )
+    add_discretisation_arguments(p, gradients=False)
+    add_solver_arguments(p, tol=False)
     p.add_argument(
         "--max-radius",
         type=float,
@@ -237,12 +215,10 @@ def _discretisation(args: argparse.Namespace, **changes: Any) -> Discretisation 
 
 
 def _solver_options(args: argparse.Namespace) -> SolverOptions | None:
-    """The SolverOptions of the options given, None when none was (the library's default)."""
-    fields = _given(args, "solver")
-    if not fields:
-        return None
-    with arguments():
-        return SolverOptions(**fields)
+    """The SolverOptions of the options given, None when none was (the library's default: the
+    sweep has its own)."""
+    given = solver_options(args)
+    return SolverOptions(**given) if given else None
 
 
 def format_case(report: dict[str, Any]) -> str:

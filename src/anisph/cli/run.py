@@ -41,8 +41,8 @@ D = diag(2, 1) and N = [[1.5, .5], [.5, 1.5]], on the uniform lattice, jitter 0.
 jitter 0.3 (high); level n = (n+1)^2 particles, dx = 1/n. The jittered clouds carry the volumes
 of their Voronoi cells (--volumes shepard: the talk's Shepard volumes). Fits e = C h^alpha with
 h = dx (C with h = the support radius 2 eta dx is in the JSON). Writes OUT/convergence.json and
-OUT/convergence.png. The README shows the default levels' table; the documentation's "Measured
-results" also the refinement 20,40,80,160 of theory section 9 and its run time.
+OUT/convergence.png. The documentation's "Measured results" shows the default levels' table,
+the refinement 20,40,80,160 of theory section 9 and its run time.
 
 examples:
   anisph run

@@ -32,7 +32,6 @@ from .frame import (
     anisotropy_defect,
     anisotropy_of,
     box_faces,
-    log_sum,
     metric_anisotropy,
     metric_of,
     metric_transform,
@@ -104,13 +103,10 @@ class Medium:
             _, nearest = cKDTree(points).query(points[own], k=k)
             ratio = trace[nearest] / trace[own][:, None]
             jumps = bool(np.max(np.maximum(ratio, 1.0 / ratio)) > JUMP_RATIO)
-        total = log_sum(mine) if len(mine) else np.zeros((d, d))
-        mean = np.asarray(part.reduce(np.ascontiguousarray(total), "sum")) / part.n
+        mean = part.log_mean
         metric = metric_of(mean)
-        big = np.full(d, np.inf)
+        low, high = part.box
         own_points = points[own]
-        low = np.asarray(part.reduce(own_points.min(axis=0) if len(mine) else big, "min"))
-        high = np.asarray(part.reduce(own_points.max(axis=0) if len(mine) else -big, "max"))
         _, _, on_low, on_high = box_faces(own_points, low, high)
         on_box = bool((on_low | on_high).any(axis=1)[boundary[own]].all())
         defect = anisotropy_defect(mine, metric) if len(mine) else -1.0

@@ -22,6 +22,7 @@ import dataclasses
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, ClassVar
 
 import numpy as np
@@ -31,6 +32,7 @@ from numpy.typing import NDArray
 from ..core.progress import Reporter
 from ..core.sph import Geometry
 from ..core.tensors import TensorField
+from .frame import log_sum
 from .positive import BoxBoundary
 
 FLUXES = ("quadratic", "sph", "pairs")
@@ -167,6 +169,26 @@ class Part:
     reduce: Callable[[Any, str], Any]
     allgather: Callable[[Any], list[Any]]
     rank: int
+
+    @cached_property
+    def log_mean(self) -> NDArray[np.float64]:
+        """log Mbar of the whole cloud, (d, d): the parts' sums of log M over their owned
+        particles (:func:`anisph.operators.frame.log_sum`), over the whole cloud's count
+        (collective)."""
+        owned = self.tensors[self.owned]
+        d = self.points.shape[1]
+        total = log_sum(owned) if len(owned) else np.zeros((d, d))
+        return np.asarray(self.reduce(np.ascontiguousarray(total), "sum")) / self.n
+
+    @cached_property
+    def box(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The whole cloud's bounding box (lower, upper), from the parts' owned particles
+        (collective)."""
+        own = self.points[self.owned]
+        big = np.full(self.points.shape[1], np.inf)
+        lower = own.min(axis=0) if len(own) else big
+        upper = own.max(axis=0) if len(own) else -big
+        return np.asarray(self.reduce(lower, "min")), np.asarray(self.reduce(upper, "max"))
 
 
 class Scheme(ABC):

@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.assembly import difference_matrix
 from ..core.progress import Reporter
 from ..core.sph import Geometry
 from ..core.tensors import TensorField
 from .base import Assembly, Capabilities, Reach, Scheme
 from .positive import BoxBoundary
-from .schwaiger import SphericalOptions, spherical_coefficients, spherical_operator
+from .schwaiger import SphericalOptions, spherical_coefficients
 from .two_step import TwoStepOperator
 
 
@@ -58,14 +59,11 @@ class LukyanovVuik(Scheme):
             "normalised_only": bool(options.normalised_only),
             "deviatoric": has_deviatoric,
         }
-        if not has_deviatoric:
-            spherical = spherical_operator(
-                geometry, m, mean=options.mean, normalised_only=options.normalised_only
-            )
-            return Assembly(spherical, diagnostics)
         coeff = spherical_coefficients(
             geometry, m, mean=options.mean, normalised_only=options.normalised_only
         )
+        if not has_deviatoric:
+            return Assembly(difference_matrix(geometry.pattern, geometry.pairs, coeff), diagnostics)
         L = TwoStepOperator(
             geometry, deviatoric[0] if mobility.is_constant else deviatoric, plus=coeff
         )

@@ -67,7 +67,6 @@ from .frame import (
     anisotropy_defect,
     anisotropy_of,
     box_faces,
-    log_sum,
     metric_anisotropy,
     metric_of,
     metric_transform,
@@ -116,6 +115,11 @@ ONE_SIDED = 1e-3
 """Weight, in the flux fit of a particle, of the faces whose path leaves its material."""
 
 _CHUNK = 1 << 20
+
+
+REACH = 2.0 * MIRROR_LAYERS
+"""Ghost layer of voronoi in units of sqrt(cond(Mbar)) dx: twice the layer its clipping mirrors,
+in spacings."""
 
 
 @dataclass(frozen=True)
@@ -219,19 +223,12 @@ class Voronoi(Scheme):
         """The whole cloud's frame (metric, anisotropy, box; whether its cells are a lattice's:
         then so is every part's, the parts overlapping by the halo), the part's particle numbers
         and owned rows, and the jump fit solved on the gathered pieces of every part."""
-        owned = part.tensors[part.owned]
-        d = part.points.shape[1]
-        total = log_sum(owned) if len(owned) else np.zeros((d, d))
-        mean = np.asarray(part.reduce(np.ascontiguousarray(total), "sum")) / part.n
-        metric = metric_of(mean)
-        own_points = part.points[part.owned]
-        big = np.full(d, np.inf)
-        lower = np.asarray(part.reduce(own_points.min(axis=0) if len(own_points) else big, "min"))
-        upper = np.asarray(part.reduce(own_points.max(axis=0) if len(own_points) else -big, "max"))
+        metric = metric_of(part.log_mean)
+        lower, upper = part.box
         lattice = bool(part.reduce(lattice_cells(part.points, metric, lower, upper), "and"))
         frame = Frame(
             metric=metric,
-            anisotropy=anisotropy_of(mean),
+            anisotropy=anisotropy_of(part.log_mean),
             lower=lower,
             upper=upper,
             lattice=lattice,
@@ -243,10 +240,6 @@ class Voronoi(Scheme):
 
 
 SCHEME = Voronoi()
-
-REACH = 2.0 * MIRROR_LAYERS
-"""Ghost layer of voronoi in units of sqrt(cond(Mbar)) dx: twice the layer its clipping mirrors,
-in spacings."""
 
 
 def _cells(

@@ -20,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from ..cases.casefile.clouds import GENERATORS, grid_cloud
+from ..cases.casefile.boundary import side_values
+from ..cases.casefile.clouds import generator_spec, grid_cloud
 from ..cases.casefile.exact import exact_solution
 from ..cases.casefile.mobility import field_tensor, mobility_from_table
 from ..cases.casefile.options import solve_options
@@ -39,7 +40,7 @@ from ..cases.casefile.schema import (
 from ..cases.casefile.values import data_value, expression, top_case
 from ..core.cloud import ParticleCloud
 from ..io.fvca5 import BOUNDARY_VOLUMES, read_fvca5
-from ..io.grids import SIDES, side_mask
+from ..io.grids import side_mask
 from ..system.options import Discretisation, SolverOptions
 from ._mpi import mpi
 from .inputs import grid_part, jitter_part, lattice_part, read_part, smooth_map_part
@@ -209,34 +210,15 @@ def _part(
 
 
 def _generate(r: Reader, table: dict[str, Any], comm: Any) -> tuple[Part, str]:
-    where = "[cloud]"
-    generator = r.string(table, "generator", where, GENERATORS)
-    shape = r.numbers(table, "shape", where, integer=True)
-    if shape is None:
-        raise r.error(
-            where, f"generator {generator!r} needs shape = [n_x, ...] (particles per axis)"
-        )
-    d = len(shape)
-    lower = r.numbers(table, "lower", where, length=d)
-    upper = r.numbers(table, "upper", where, length=d)
-    ghost = r.integer(table, "ghost_layers", where, minimum=0) or 0
-    amplitude = r.number(table, "amplitude", where)
-    seed = r.integer(table, "seed", where)
-    if generator == "lattice" and amplitude is not None:
-        raise r.error(f"{where} amplitude", "applies to the jitter and smooth_map generators only")
-    if generator != "jitter" and seed is not None:
-        raise r.error(f"{where} seed", "applies to the jitter generator only")
-    if generator != "lattice" and amplitude is None:
-        raise r.error(where, f"generator {generator!r} needs amplitude")
-    part = lattice_part(comm, tuple(shape), lower=lower, upper=upper, ghost_layers=ghost)
-    text = f"lattice({tuple(shape)}" + (f", ghost_layers={ghost}" if ghost else "") + ")"
-    if generator == "jitter":
-        part = jitter_part(comm, part, amplitude, seed=0 if seed is None else seed)
-        text = f"jitter({text}, amplitude={amplitude}, seed={0 if seed is None else seed})"
-    elif generator == "smooth_map":
-        part = smooth_map_part(comm, part, amplitude)
-        text = f"smooth_map({text}, amplitude={amplitude})"
-    return part, text
+    spec = generator_spec(r, table)
+    part = lattice_part(
+        comm, spec.shape, lower=spec.lower, upper=spec.upper, ghost_layers=spec.ghost_layers
+    )
+    if spec.generator == "jitter":
+        part = jitter_part(comm, part, spec.amplitude, seed=spec.seed)
+    elif spec.generator == "smooth_map":
+        part = smooth_map_part(comm, part, spec.amplitude)
+    return part, spec.text()
 
 
 def _grid(r: Reader, table: dict[str, Any], comm: Any) -> tuple[Part, str]:
@@ -281,37 +263,9 @@ def _side_boundary(r: Reader, table: dict[str, Any], part: Part, comm: Any) -> d
     sets them, each side checked over all ranks for face particles."""
     MPI = mpi()
     where = "[boundary] dirichlet_sides"
-    clash = [k for k in ("dirichlet", "dirichlet_on", "neumann_on") if k in table]
-    if clash:
-        raise r.error(
-            "[boundary]",
-            f"dirichlet_sides cannot be combined with {', '.join(clash)} (it sets the Dirichlet "
-            "particles and their values; every other face particle is Neumann, with neumann = "
-            "... or q = 0)",
-        )
-    spec = table["dirichlet_sides"]
-    if not isinstance(spec, dict) or not spec:
-        raise r.error(
-            where,
-            'must be a table of sides and pressures, e.g. { "x-" = 1.0, "x+" = 0.0 }',
-            TypeError if not isinstance(spec, dict) else ValueError,
-        )
     sample = part.cloud()
-    if "face" not in sample.fields:
-        raise r.error(
-            where,
-            "needs a cloud from a grid ([cloud] grid = ...): its particles carry the field 'face'",
-        )
-    known = SIDES[: 2 * part.dim]
-    values: dict[str, float] = {}
-    for side in spec:
-        if side not in known:
-            raise r.error(
-                where,
-                f"{side!r} is not a side of the {part.dim}D grid; its sides: {', '.join(known)}",
-            )
-        value = r.number(spec, side, where)
-        values[side] = float(value)
+    values = side_values(r, table, sample)
+    for side in values:
         if not comm.allreduce(bool(side_mask(sample, side).any()), op=MPI.LOR):
             raise r.error(
                 where,

@@ -45,7 +45,7 @@ from ..core.sph import Geometry
 from ..operators import AUTO, get_scheme
 from ..operators.auto import Medium, decide
 from ..operators.base import Part as SchemePart
-from ..operators.frame import anisotropy_of, log_sum
+from ..operators.frame import anisotropy_of
 from ..operators.positive import DEFAULT_MAX_RADIUS, default_max_radius
 from ..system.assembled import Assembled, assemble_system, kernel_pairs_needed
 from ..system.driver import resolve_options
@@ -240,12 +240,13 @@ def solve(
     chosen = None
     if disc.scheme == AUTO:
         ranks.grow(physical(pairs_reach))
+    whole = _part(ranks, distributed, part)
+    if disc.scheme == AUTO:
         with warnings.catch_warnings():
             if rank:
                 warnings.simplefilter("ignore", AnisphWarning)
-            reference = _reference(ranks, distributed, part)[0]
-            medium = Medium.of_part(_part(ranks, distributed, part), reference.boundary)
-            name, reason = decide(medium)
+            boundary = _reference(ranks, distributed, part)[0].boundary
+            name, reason = decide(Medium.of_part(whole, boundary))
         disc = dataclasses.replace(disc, scheme=name)
         chosen = {"scheme": name, "reason": reason}
         say(f"scheme auto: {name} ({reason})")
@@ -253,14 +254,14 @@ def solve(
     any_neumann = _any(comm, distributed.masks(ranks.cloud(part), ranks.local)[1])
     positive = scheme.capabilities.positive_stencils or (any_neumann and disc.rows == "positive")
     width = scheme_reach(
-        scheme,
         disc,
         d,
         any_neumann,
-        _anisotropy(_part(ranks, distributed, part)),
-        _positive_radius(ranks, distributed, part) if positive else DEFAULT_MAX_RADIUS,
+        anisotropy_of(whole.log_mean),
+        _positive_radius(whole) if positive else DEFAULT_MAX_RADIUS,
     )
     ranks.grow(physical(width))
+    # The ghosts have grown: the scheme sees the part it assembles on.
     options = scheme.for_part(disc.scheme_options, _part(ranks, distributed, part))
     timings["halo"] = time.perf_counter() - t0
     n_ghosts = ranks.n_local - ranks.n_owned
@@ -500,17 +501,13 @@ def _box(comm: Any, points: NDArray[np.float64]) -> tuple[NDArray[np.float64], N
     return low, high
 
 
-def _positive_radius(ranks: _Ranks, distributed: DistributedProblem, part: Part) -> float:
+def _positive_radius(whole: SchemePart) -> float:
     """The largest default candidate radius of positive stencils (in dx) over the whole medium:
     :func:`anisph.operators.positive.default_max_radius` on every rank's own particles,
     maximised."""
-    MPI = mpi()
-    cloud, mobility = _reference(ranks, distributed, part)
-    own = ranks.owned_rows
-    if not len(own):
-        return float(ranks.comm.allreduce(0.0, op=MPI.MAX))
-    local = float(default_max_radius(mobility.evaluate(cloud.points)[own]).max())
-    return float(ranks.comm.allreduce(local, op=MPI.MAX))
+    own = whole.tensors[whole.owned]
+    local = float(default_max_radius(own).max()) if len(own) else 0.0
+    return float(whole.reduce(local, "max"))
 
 
 def _assemble(
@@ -563,15 +560,6 @@ def _reducer(comm: Any) -> Callable[[Any, str], Any]:
         return comm.allreduce(value, op=ops[op])
 
     return reduce
-
-
-def _anisotropy(scheme_part: SchemePart) -> float:
-    """cond(Mbar) of the whole medium (its log-Euclidean mean tensor over every rank's own
-    particles)."""
-    owned = scheme_part.tensors[scheme_part.owned]
-    d = scheme_part.points.shape[1]
-    total = log_sum(owned) if len(owned) else np.zeros((d, d))
-    return anisotropy_of(scheme_part.reduce(np.ascontiguousarray(total), "sum") / scheme_part.n)
 
 
 def _warn_unstable(

@@ -18,7 +18,8 @@ The halo is the largest of the reaches that apply.
 from __future__ import annotations
 
 from ..core.kernels import Kernel, get_kernel
-from ..operators.base import Reach, Scheme
+from ..operators import get_scheme
+from ..operators.base import Reach
 from ..operators.positive import DEFAULT_MAX_RADIUS
 from ..system.neumann import POSITIVE_MAX_RADIUS
 from ..system.options import Discretisation
@@ -31,17 +32,17 @@ def kernel_reach(eta: float, kernel: str | Kernel, dim: int) -> float:
 
 
 def scheme_reach(
-    scheme: Scheme,
     disc: Discretisation,
     dim: int,
     neumann: bool,
     anisotropy: float = 1.0,
     positive_radius: float = DEFAULT_MAX_RADIUS,
 ) -> float:
-    """The ghost layer (in dx) the rows of ``scheme`` (``disc``'s, resolved) need, with its flux
-    and, where the problem has Neumann particles (``neumann``), its Neumann rows;
+    """The ghost layer (in dx) the rows of ``disc``'s scheme (resolved, not "auto") need, with its
+    flux and, where the problem has Neumann particles (``neumann``), its Neumann rows;
     ``anisotropy``: cond(Mbar) of the medium; ``positive_radius``: the largest default candidate
     radius of positive stencils over the medium."""
+    scheme = get_scheme(disc.scheme)
     pairs = kernel_reach(disc.eta, disc.kernel, dim)
     options = disc.scheme_options
     reach = Reach(

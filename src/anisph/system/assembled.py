@@ -142,7 +142,7 @@ def assemble_system(
     # the flux from its faces.
     volumes = problem.cloud.volumes if built.volumes is None else built.volumes
     unassembled = not built.assembled
-    info: dict[str, Any] = {"nnz": None if unassembled else int(L.nnz), **built.diagnostics}
+    info: dict[str, Any] = dict(built.diagnostics)
     if timings is not None:
         timings["assembly"] = time.perf_counter() - t0
         if say is not None:

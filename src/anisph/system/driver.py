@@ -14,8 +14,8 @@
   mfdm's default, see :mod:`anisph.system.neumann`); "conservative" the balance of the
   particle's cell (voronoi's default). Matching the scheme matters more than the order
   (measured: benchmarks/README.md, "Neumann rows"). Known weakness: the gradient rows have no
-  sign structure, and at anisotropy 1e-3 with no-flow boundaries (the
-  wells case) lukyanov-vuik overshoots badly;
+  sign structure, and at anisotropy 1e-3 with no-flow boundaries (the wells case)
+  lukyanov-vuik overshoots badly;
 - pure Neumann problems: the constant is fixed by the zero-mean constraint sum_I V_I p_I = 0 through
   a Lagrange multiplier lambda that adds a uniform source to the unknown rows. lambda measures the
   incompatibility of the data; beyond ``neumann_tol`` (relative to the size of g and q_N) the
@@ -164,11 +164,12 @@ def solve(
         gradient) or "pairs" (the scheme's pair fluxes, :mod:`anisph.system.flux`); None
         (default): the scheme's own (``capabilities.default_flux``: "pairs" for voronoi,
         "quadratic" for the others)
-    gradient : "quadratic" (default) or "sph"
-        The <grad p> inside the scheme's correction terms: "quadratic" (least squares,
-        exact for quadratic p, which keeps the corrections consistent next to the boundary and on
-        jittered clouds) or "sph" (the talk's corrected SPH gradient, the default of
-        :class:`Geometry` and :func:`anisph.assemble`); measured in the README's table
+    gradient : "quadratic" (default, :data:`anisph.core.sph.DEFAULT_GRADIENT`, as for
+        :class:`Geometry` and :func:`anisph.assemble`) or "sph"
+        The <grad p> inside the scheme's correction terms: "quadratic" (least squares, exact for
+        quadratic p, which keeps the corrections consistent next to the boundary and on jittered
+        clouds) or "sph" (the corrected SPH gradient of Lukyanov and Vuik); measured in the
+        documentation's "Measured results"
     neumann_rows : the Neumann rows, "quadratic", "sph" (that gradient), "positive" (monotone
         positive stencils; :mod:`anisph.system.neumann`) or "conservative" (cell balances);
         None (default): the scheme's own (``capabilities.default_neumann_rows``) where it names

@@ -41,9 +41,10 @@ def boundary_from_table(
     return out
 
 
-def _side_boundary(r: Reader, table: Mapping[str, Any], cloud: ParticleCloud) -> dict[str, Any]:
-    """[boundary] dirichlet_sides = { "x-" = 1.0, ... } on a grid's cloud: those sides' face
-    particles Dirichlet, every other face particle Neumann (``neumann``, default q_N = 0)."""
+def side_values(r: Reader, table: Mapping[str, Any], cloud: ParticleCloud) -> dict[str, float]:
+    """The pressures of [boundary] dirichlet_sides = { "x-" = 1.0, ... }, checked: no other
+    Dirichlet or Neumann keys beside it, a table of the grid's sides and numbers, a cloud whose
+    particles carry the field 'face' (``cloud``: the whole cloud, or a rank's sample of it)."""
     where = "[boundary] dirichlet_sides"
     clash = [k for k in ("dirichlet", "dirichlet_on", "neumann_on") if k in table]
     if clash:
@@ -76,7 +77,15 @@ def _side_boundary(r: Reader, table: Mapping[str, Any], cloud: ParticleCloud) ->
             )
         value = r.number(spec, side, where)
         assert value is not None
-        values[side] = value
+        values[side] = float(value)
+    return values
+
+
+def _side_boundary(r: Reader, table: Mapping[str, Any], cloud: ParticleCloud) -> dict[str, Any]:
+    """[boundary] dirichlet_sides = { "x-" = 1.0, ... } on a grid's cloud: those sides' face
+    particles Dirichlet, every other face particle Neumann (``neumann``, default q_N = 0)."""
+    where = "[boundary] dirichlet_sides"
+    values = side_values(r, table, cloud)
     try:
         out = side_conditions(cloud, values)
     except ValueError as exc:

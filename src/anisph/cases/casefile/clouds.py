@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 from ...core.cloud import ParticleCloud, jitter, lattice, smooth_map
@@ -169,7 +170,32 @@ def _select(r: Reader, spec: Any) -> dict[str, int | tuple[int, int]]:
     return picks
 
 
-def _generate(r: Reader, table: Mapping[str, Any]) -> tuple[ParticleCloud, str]:
+@dataclass(frozen=True)
+class GeneratorSpec:
+    """A checked [cloud] generator table: the generator, its lattice and its distortion."""
+
+    generator: str
+    shape: tuple[int, ...]
+    lower: list[float] | None
+    upper: list[float] | None
+    ghost_layers: int
+    amplitude: float | None
+    seed: int
+
+    def text(self) -> str:
+        """The generated cloud as the case file's description names it."""
+        ghost = f", ghost_layers={self.ghost_layers}" if self.ghost_layers else ""
+        base = f"lattice({self.shape}{ghost})"
+        if self.generator == "jitter":
+            return f"jitter({base}, amplitude={self.amplitude}, seed={self.seed})"
+        if self.generator == "smooth_map":
+            return f"smooth_map({base}, amplitude={self.amplitude})"
+        return base
+
+
+def generator_spec(r: Reader, table: Mapping[str, Any]) -> GeneratorSpec:
+    """The [cloud] generator table checked (its keys, their types, which generator takes
+    amplitude and seed), for the serial reader and a rank's (:mod:`anisph.parallel.casefile`)."""
     where = "[cloud]"
     generator = r.string(table, "generator", where, GENERATORS)
     shape = r.numbers(table, "shape", where, integer=True)
@@ -189,15 +215,27 @@ def _generate(r: Reader, table: Mapping[str, Any]) -> tuple[ParticleCloud, str]:
         raise r.error(f"{where} seed", "applies to the jitter generator only")
     if generator != "lattice" and amplitude is None:
         raise r.error(where, f"generator {generator!r} needs amplitude")
+    return GeneratorSpec(
+        generator=generator,
+        shape=tuple(shape),
+        lower=lower,
+        upper=upper,
+        ghost_layers=ghost,
+        amplitude=amplitude,
+        seed=0 if seed is None else seed,
+    )
+
+
+def _generate(r: Reader, table: Mapping[str, Any]) -> tuple[ParticleCloud, str]:
+    spec = generator_spec(r, table)
     try:
-        cloud = lattice(tuple(shape), lower=lower, upper=upper, ghost_layers=ghost)
-        text = f"lattice({tuple(shape)}" + (f", ghost_layers={ghost}" if ghost else "") + ")"
-        if generator == "jitter":
-            cloud = jitter(cloud, amplitude, seed=0 if seed is None else seed)
-            text = f"jitter({text}, amplitude={amplitude}, seed={0 if seed is None else seed})"
-        elif generator == "smooth_map":
-            cloud = smooth_map(cloud, amplitude)
-            text = f"smooth_map({text}, amplitude={amplitude})"
+        cloud = lattice(
+            spec.shape, lower=spec.lower, upper=spec.upper, ghost_layers=spec.ghost_layers
+        )
+        if spec.generator == "jitter":
+            cloud = jitter(cloud, spec.amplitude, seed=spec.seed)
+        elif spec.generator == "smooth_map":
+            cloud = smooth_map(cloud, spec.amplitude)
     except (ValueError, TypeError) as exc:
-        raise type(exc)(f"{r.path}: {where}: {exc}") from None
-    return cloud, text
+        raise type(exc)(f"{r.path}: [cloud]: {exc}") from None
+    return cloud, spec.text()
