@@ -90,6 +90,26 @@ EXACT = 1e-9
 
 
 @dataclass(frozen=True)
+class Faces:
+    """The two-point faces the fit changes: pairs ``a``-``b`` with their series
+    transmissibilities and the jumps their series integrals located.
+
+    Attributes
+    ----------
+    a, b : (P,) the pairs
+    t0 : (P,) their series transmissibilities
+    cut : (P,) where along r_ab the pair's jump lies (fraction from a), NaN without one
+    several : (P,) pairs with more than one jump
+    """
+
+    a: NDArray[np.int64]
+    b: NDArray[np.int64]
+    t0: NDArray[np.float64]
+    cut: NDArray[np.float64]
+    several: NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
 class FitProblem:
     """The least-change problem of the fit, by global particle numbers (:mod:`anisph.parallel`
     gathers the ranks' parts of it).
@@ -319,11 +339,7 @@ def _groups(coeff: sp.csr_matrix, movable: NDArray[np.bool_]) -> NDArray[np.int6
 def fit(
     points: NDArray[np.float64],
     tensors: NDArray[np.float64],
-    a: NDArray[np.int64],
-    b: NDArray[np.int64],
-    t0: NDArray[np.float64],
-    cut: NDArray[np.float64],
-    several: NDArray[np.bool_],
+    faces: Faces,
     spacing: float,
     boundary: NDArray[np.bool_],
     dirichlet: NDArray[np.bool_],
@@ -332,15 +348,13 @@ def fit(
     owned: NDArray[np.bool_] | None = None,
     solver: FitSolver | None = None,
 ) -> Fit:
-    """Transmissibilities of the pairs ``a``-``b`` exact across their located jumps (module
-    docstring): sum_J T_IJ w_IJ = 0 at the particles next to a jump, T >= FLOOR T0, T_IJ = T_JI.
+    """Transmissibilities of the ``faces`` exact across their located jumps (module docstring):
+    sum_J T_IJ w_IJ = 0 at the particles next to a jump, T >= FLOOR T0, T_IJ = T_JI.
 
     Parameters
     ----------
     points, tensors : (N, d), (N, d, d) the particles and their mobilities
-    a, b, t0 : (P,) the pairs and their series transmissibilities
-    cut : (P,) where along r_ab the pair's jump lies (fraction from a), NaN without one
-    several : (P,) pairs with more than one jump
+    faces : the pairs, their series transmissibilities and located jumps
     spacing : the cloud's spacing (the scale of PLANAR and SPREAD)
     boundary : (N,) boundary particles (their rows are not posed)
     dirichlet : (N,) boundary particles with a prescribed value: their pairs may change
@@ -354,6 +368,7 @@ def fit(
     -------
     Fit
     """
+    a, b, t0, cut, several = faces.a, faces.b, faces.t0, faces.cut, faces.several
     n, d = points.shape
     ids = np.arange(n, dtype=np.int64) if ids is None else ids
     owned = np.ones(n, dtype=bool) if owned is None else owned

@@ -1,0 +1,230 @@
+"""The box patches of voronoi's cells (theory §12.2): the parts of a cell on a box face that
+belong to a particle off that face, the condition each takes from the problem's boundary
+(Dirichlet data at the patch's foot, or the prescribed flux), and the boundary particles' areas on
+the box.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from ..frame import (
+    BOX_TOLERANCE,
+)
+from ..positive import DIRICHLET, BoxBoundary
+
+PATCH_TOLERANCE = 1e-6
+"""A face centroid within this fraction of the box's extent of a box face lies on it (the 3D
+joggle moves centroids by about 1e-7 spacings)."""
+
+
+@dataclass(frozen=True)
+class Patches:
+    """The patches of the cells on the box faces, each a face between a particle (its owner) and
+    a mirror image on a box face the owner is not on.
+
+    Attributes
+    ----------
+    owner : (K,) the particle whose cell the patch closes
+    target : (K,) the nearest boundary particle on that face (in y; off the box's edges where the
+        face has such particles, any boundary particle where it has none)
+    area : (K,) the patch's area in y
+    height : (K,) the owner's height above the face in y
+    normal : (K, d) the face's outward unit normal in y
+    side : (K,) the face: its axis, + d for the high one
+    centroid : (K, d) the patch's centroid in r
+    """
+
+    owner: NDArray[np.int64]
+    target: NDArray[np.int64]
+    area: NDArray[np.float64]
+    height: NDArray[np.float64]
+    normal: NDArray[np.float64]
+    side: NDArray[np.int64]
+    centroid: NDArray[np.float64]
+
+    @classmethod
+    def empty(cls, d: int) -> Patches:
+        """No patches (the cells of a lattice are boxes)."""
+        none = np.zeros(0, dtype=np.int64)
+        return cls(none, none, np.zeros(0), np.zeros(0), np.zeros((0, d)), none, np.zeros((0, d)))
+
+
+def boundary_areas(
+    a: NDArray[np.int64],
+    b: NDArray[np.int64],
+    area: NDArray[np.float64],
+    direction: NDArray[np.float64],
+    n_faces: int,
+    metric: NDArray[np.float64],
+    cloud: Any,
+) -> NDArray[np.float64]:
+    """The area of each boundary particle's cell on the box, in r: a closed cell's face vectors
+    sum to zero, so its box part is -sum_J A_IJ e_IJ (in y; patches count for their owner only),
+    and an area A~ in y with normal n in r is A |S^-1 n| (det S = 1)."""
+    n, d = cloud.n, cloud.dim
+    vec = np.zeros((n, d))
+    np.add.at(vec, a, area[:, None] * direction)
+    np.add.at(vec, b[:n_faces], -area[:n_faces, None] * direction[:n_faces])
+    out = np.zeros(n)
+    normals = cloud.normals
+    rows = np.flatnonzero(cloud.boundary)
+    if len(rows) and normals is not None:
+        # Along the outward normal in y, S^-1 n / |S^-1 n|: a cell next to a missing edge node
+        # (a grid cloud) is not closed there, and only its part on its own face counts.
+        along = normals[rows] @ np.linalg.inv(metric)
+        stretch = np.linalg.norm(along, axis=1)
+        out[rows] = np.maximum(-np.einsum("pa,pa->p", vec[rows], along) / stretch, 0.0) / stretch
+    return out
+
+
+def box_patches(
+    a: NDArray[np.int64],
+    b: NDArray[np.int64],
+    area: NDArray[np.float64],
+    moment: NDArray[np.float64],
+    n: int,
+    pts: NDArray[np.float64],
+    y: NDArray[np.float64],
+    lo: NDArray[np.float64],
+    hi: NDArray[np.float64],
+    metric: NDArray[np.float64],
+    boundary: NDArray[np.bool_],
+    on_low: NDArray[np.bool_],
+    on_high: NDArray[np.bool_],
+) -> Patches:
+    """The :class:`Patches` among the dual faces ``a``-``b`` (areas ``area``, first moments
+    ``moment``) of the particles (the first ``n`` points) and their mirror images."""
+    d = pts.shape[1]
+    mixed = (a < n) != (b < n)
+    owner = np.where(a < n, a, b)[mixed]
+    p_area = area[mixed]
+    centroid = moment[mixed] / np.where(p_area != 0.0, p_area, 1.0)[:, None]
+    inv = np.linalg.inv(metric)
+    at = centroid @ inv
+    extent = float(np.max(hi - lo))
+    planes = np.concatenate([at - lo, at - hi], axis=1)
+    side = np.argmin(np.abs(planes), axis=1)
+    on_plane = np.abs(planes[np.arange(len(at)), side]) <= PATCH_TOLERANCE * extent
+    axis = side % d
+    value = np.where(side < d, lo[axis], hi[axis])
+    gap = pts[owner, axis] - value
+    off = np.abs(gap) > BOX_TOLERANCE * extent
+    live = on_plane & off & (p_area > 0)
+    owner, p_area, centroid, axis, gap = (
+        owner[live],
+        p_area[live],
+        centroid[live],
+        axis[live],
+        gap[live],
+    )
+    nu = inv[:, axis].T
+    nu_norm = np.linalg.norm(nu, axis=1)
+    height = np.abs(gap) / nu_norm
+    # Outward: from the owner toward the face (x_axis - value = gap shrinks).
+    normal = -np.sign(gap)[:, None] * nu / nu_norm[:, None]
+    side = side[live]
+    target = np.full(len(owner), -1, dtype=np.int64)
+    anywhere = np.flatnonzero(boundary)
+    # A particle on an edge or corner of the box has its condition (and normal) from another
+    # face too: the face's own particles come first.
+    single = (on_low.sum(axis=1) + on_high.sum(axis=1)) == 1
+    for face in np.unique(side):
+        here = side == face
+        on = (on_low if face < d else on_high)[:, face % d] & boundary
+        inner = on & single
+        candidates = np.flatnonzero(inner if inner.any() else on) if on.any() else anywhere
+        if len(candidates):
+            _, nearest = cKDTree(y[candidates]).query(centroid[here])
+            target[here] = candidates[nearest]
+    keep = (target >= 0) & (target != owner)
+    return Patches(
+        owner=owner[keep],
+        target=target[keep],
+        area=p_area[keep],
+        height=height[keep],
+        normal=normal[keep],
+        side=side[keep],
+        centroid=centroid[keep] @ inv,
+    )
+
+
+def patch_conditions(boundary: BoxBoundary | None, at: NDArray[np.float64]) -> NDArray[np.int8]:
+    """The condition (:class:`BoxBoundary`) of the boundary particles at ``at`` (the patches'
+    targets): 0 where ``boundary`` is None or does not list the particle."""
+    kind = np.zeros(len(at), dtype=np.int8)
+    if boundary is None or not len(at):
+        return kind
+    dist, index = cKDTree(boundary.points).query(at)
+    listed = dist <= BOX_TOLERANCE * float(np.max(boundary.upper - boundary.lower))
+    kind[listed] = boundary.condition[index[listed]]
+    return kind
+
+
+def dirichlet_particles(
+    boundary: BoxBoundary | None, pts: NDArray[np.float64], on_boundary: NDArray[np.bool_]
+) -> NDArray[np.bool_]:
+    """The boundary particles whose condition (``boundary``) is a prescribed value, (N,)."""
+    out = np.zeros(len(pts), dtype=bool)
+    out[on_boundary] = patch_conditions(boundary, pts[on_boundary]) == DIRICHLET
+    return out
+
+
+def dirichlet_at(boundary: BoxBoundary, points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """p_D at ``points`` on the Dirichlet part of the faces."""
+    if boundary.dirichlet is None:
+        raise ValueError("boundary: DIRICHLET points need the Dirichlet data as a callable")
+    values = np.asarray(boundary.dirichlet(points), dtype=np.float64).reshape(-1)
+    if values.shape != (len(points),) or not np.isfinite(values).all():
+        raise ValueError(
+            f"boundary: the Dirichlet callable must return {len(points)} finite values at the "
+            f"patches' feet, got shape {values.shape}"
+        )
+    return values
+
+
+def neumann_on_faces(
+    boundary: BoxBoundary,
+    pts: NDArray[np.float64],
+    at: NDArray[np.float64],
+    side: NDArray[np.int64],
+    on_low: NDArray[np.bool_],
+    on_high: NDArray[np.bool_],
+) -> NDArray[np.float64]:
+    """q_N at points ``at`` of the faces ``side`` (axis, + d for the high one): the least-squares
+    linear fit, in the face's coordinates, of the data of the d + 1 nearest Neumann particles of
+    the face off its edges (exact for linear data; the nearest one's datum where the face has
+    fewer than d such particles)."""
+    if boundary.neumann is None or boundary.neumann_values is None:
+        raise ValueError("boundary: FLUX points need the Neumann particles and neumann_values")
+    d = pts.shape[1]
+    values = np.asarray(boundary.neumann_values, dtype=np.float64)
+    single = (on_low.sum(axis=1) + on_high.sum(axis=1)) == 1
+    out = np.empty(len(at))
+    for face in np.unique(side):
+        here = np.flatnonzero(side == face)
+        on = (on_low if face < d else on_high)[:, face % d] & boundary.neumann
+        inner = on & single
+        candidates = np.flatnonzero(inner if inner.sum() >= d else on)
+        if not len(candidates):
+            raise ValueError(
+                f"boundary: a FLUX patch lies on box face {face} (axis {face % d}), which has no "
+                "Neumann particle"
+            )
+        tangent = [a for a in range(d) if a != face % d]
+        k = min(d + 1, len(candidates))
+        if k < d:
+            _, nearest = cKDTree(pts[candidates]).query(at[here])
+            out[here] = values[candidates[nearest]]
+            continue
+        _, near = cKDTree(pts[candidates]).query(at[here], k=k)
+        offsets = pts[candidates[near]][:, :, tangent] - at[here][:, None, tangent]
+        design = np.concatenate([np.ones((len(here), k, 1)), offsets], axis=2)
+        coeff = np.einsum("pmk,pk->pm", np.linalg.pinv(design), values[candidates[near]])
+        out[here] = coeff[:, 0]
+    return out
