@@ -5,8 +5,8 @@ the peak RSS of the stage is its own), timed against a bare
 ``cKDTree(points).query_pairs(2h, output_type="ndarray")`` in the same process:
 
 - ``pairs``: :func:`anisph.neighbours.neighbour_pairs` (radius 2h);
-- ``G``: ``Geometry(cloud, eta).gradient_matrix`` from scratch (pair search included), split into
-  the pair search and the rest (``G after pairs``).
+- ``G``: ``Geometry(cloud, eta, gradient="sph").gradient_matrix`` from scratch (pair search
+  included), split into the pair search and the rest (``G after pairs``).
 
 Median of ``--repeats`` runs after ``--warmup`` discarded ones, interleaved with the reference.
 Printed as a table and written as JSON. Usage::
@@ -111,7 +111,7 @@ def worker(spec: dict) -> dict:
             out["ordered_pairs"] = len(pairs)
             del pairs
         else:
-            geo = Geometry(cloud, eta=eta, kernel=kernel)
+            geo = Geometry(cloud, eta=eta, kernel=kernel, gradient="sph")
             t0 = time.perf_counter()
             _ = geo.pairs
             t1 = time.perf_counter()

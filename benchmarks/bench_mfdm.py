@@ -8,17 +8,17 @@ Cases (``--sizes``):
 - ``lattice:S1,S2``: an S x S lattice with the same tensor — the stencil cache collapses the LPs to
   a few dozen.
 
-For every case and every ``--processes`` value, the assembly (``assemble("mfdm", geometry, ...)``
-on a ready :class:`anisph.Geometry`, so the pair search is timed apart as ``pairs_s``; with the
-boundary points that :func:`anisph.solve` gives the rows, Dirichlet data 0 on the unit square,
-unless ``--no-boundary``) is timed
-``--repeats`` times; the median is reported. The reference, timed in the same process, is the
-plain loop the issue starts from: one ``scipy.optimize.linprog(method="highs")`` call per stencil,
-on a sample of ``--reference-sample`` rows of the same cloud (same LPs: scaled offsets, first to
-third moments, radius 2h); ``speedup`` is the ratio of the two stencil rates. Printed as a table
-and written as JSON, with the stencil count (rows) and the LP count (distinct LPs solved, every
-radius and constraint set; the cache shares one among equal rows). ``--backend`` picks the LP
-solver (default auto: the compiled simplex; "highs" is HiGHS per LP). Usage::
+For every case and every ``--processes`` value, the assembly (``mfdm.SCHEME.assemble(geometry,
+...)`` on a ready :class:`anisph.Geometry`, so the pair search is timed apart as ``pairs_s``; with
+the boundary points that :func:`anisph.solve` gives the rows, Dirichlet data 0 on the unit square,
+unless ``--no-boundary``) is timed ``--repeats`` times; the median is reported. The reference, timed
+in the same process, is the plain loop the issue starts from: one
+``scipy.optimize.linprog(method="highs")`` call per stencil, on a sample of ``--reference-sample``
+rows of the same cloud (same LPs: scaled offsets, first to third moments, radius 2h); ``speedup`` is
+the ratio of the two stencil rates. Printed as a table and written as JSON, with the stencil count
+(rows) and the LP count (distinct LPs solved, every radius and constraint set; the cache shares one
+among equal rows). ``--backend`` picks the LP solver (default auto: the compiled simplex; "highs" is
+HiGHS per LP). Usage::
 
     python -m benchmarks.bench_mfdm --sizes jitter:1e4,1e5 lattice:101,317 --processes 1,2
     python -m benchmarks.bench_mfdm --sizes jitter:1e5 --backend highs
@@ -47,7 +47,7 @@ from scipy.optimize import linprog
 import anisph
 from anisph.core.cloud import jitter, lattice
 from anisph.core.sph import Geometry
-from anisph.operators import assemble, mfdm, positive
+from anisph.operators import mfdm, positive
 from anisph.operators.positive.moments import _monomials
 from anisph.system.box import box_boundary
 
@@ -131,18 +131,10 @@ def run_case(
         runs[proc] = []
         cpu[proc] = []
         for _ in range(repeats):
-            info = {}
+            options = mfdm.SCHEME.options({"processes": proc, "backend": backend})
             before = os.times()
             start = time.perf_counter()
-            assemble(
-                "mfdm",
-                geometry,
-                field,
-                info=info,
-                processes=proc,
-                backend=backend,
-                boundary=boundary,
-            )
+            info = mfdm.SCHEME.assemble(geometry, field, options, boundary=boundary).diagnostics
             runs[proc].append(time.perf_counter() - start)
             after = os.times()
             cpu[proc].append(sum(after[:4]) - sum(before[:4]))

@@ -5,16 +5,16 @@ builds a jittered lattice with lattice volumes and a constant full tensor (2D: [
 [0.5, 1.5]]; 3D: R diag(2, 1, 0.5) R^T; 1D: 1.7), and times, interleaved, ``--repeats`` times:
 
 - ``bare``: ``cKDTree(points).query_pairs(2h, output_type="ndarray")`` (the reference);
-- ``total``: ``anisph.assemble(scheme, Geometry(cloud, eta), M)`` from scratch: pair search,
-  kernel sums, corrected gradient where the scheme needs it, and the scheme itself;
+- ``total``: ``anisph.assemble(scheme, Geometry(cloud, eta, gradient="sph"), M)`` from scratch: pair
+  search, kernel sums, corrected gradient where the scheme needs it, and the scheme itself;
 - ``after pairs``: ``total`` less the pair search;
 - ``scheme``: the same call again on the now warm Geometry (pairs, moments, G and D cached): the
   scheme's own work.
 
-``lukyanov-vuik/matrix-free`` times :func:`anisph.operators.lukyanov_vuik.operator` instead (the
-operator ready to apply, :class:`anisph.operators.two_step.TwoStepOperator`; with numba nothing else
-is laid out), and ``compact`` the 2h part built on it for the AMG preconditioner; its nnz/row is
-that part's.
+``lukyanov-vuik/matrix-free`` times :meth:`anisph.operators.lukyanov_vuik.LukyanovVuik.operator`
+instead (the operator ready to apply, :class:`anisph.operators.two_step.TwoStepOperator`; with numba
+nothing else is laid out), and ``compact`` the 2h part built on it for the AMG preconditioner; its
+nnz/row is that part's.
 
 Medians are reported with nnz per row and the ratios to ``bare`` of the same process. Usage::
 
@@ -106,7 +106,7 @@ def worker(spec: dict) -> dict:
         elapsed, _count = time_bare(cloud.points, radius)
         out["bare"].append(elapsed)
         gc.collect()
-        geo = Geometry(cloud, eta=eta, kernel=spec["kernel"])
+        geo = Geometry(cloud, eta=eta, kernel=spec["kernel"], gradient="sph")
         t0 = time.perf_counter()
         _ = geo.pairs
         t1 = time.perf_counter()
