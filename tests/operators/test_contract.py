@@ -77,6 +77,8 @@ def test_the_assembly_is_what_the_capabilities_say(scheme):
         rows = rows & (np.diff(L.indptr) > 0)
     assert np.abs(L @ p)[rows].max() <= 1e-8 * np.abs(L).max()
     assert built.boundary_rhs is None, "no boundary given, no data terms"
+    alone = scheme.assemble(geometry, mobility, scheme.options(), matrix_only=True)
+    assert (alone.matrix != L).nnz == 0, "matrix_only leaves the operator as it is"
     volumes = cloud.volumes if built.volumes is None else built.volumes
     assert volumes.shape == (n,) and (volumes > 0).all()
     caps = scheme.capabilities

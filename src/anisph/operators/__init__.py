@@ -154,7 +154,9 @@ def assemble(
     field = TensorField.coerce(mobility)
     resolved, chosen = resolve(name, geometry.cloud, field)
     scheme = get_scheme(resolved)
-    built = scheme.assemble(geometry, field, scheme.options(options), progress=progress)
+    built = scheme.assemble(
+        geometry, field, scheme.options(options), progress=progress, matrix_only=True
+    )
     matrix = built.matrix
     if info is not None:
         info.update(scheme=resolved, nnz=matrix.nnz, **built.diagnostics)

@@ -237,6 +237,7 @@ class Scheme(ABC):
         *,
         boundary: BoxBoundary | None = None,
         progress: Reporter | None = None,
+        matrix_only: bool = False,
     ) -> Assembly:
         """The scheme's operator on ``geometry`` as a CSR matrix, with what the system needs of
         it.
@@ -248,6 +249,9 @@ class Scheme(ABC):
         options : the scheme's :attr:`Options`
         boundary : the problem's box boundary (schemes with ``boundary_points`` only)
         progress : receives the assembly's stages
+        matrix_only : only the operator is wanted (:func:`anisph.assemble`): the arrays beside
+            it that cost work of their own (voronoi's particle-flux fit, boundary areas) may be
+            left None
         """
 
     def operator(
@@ -258,6 +262,7 @@ class Scheme(ABC):
         *,
         boundary: BoxBoundary | None = None,
         progress: Reporter | None = None,
+        matrix_only: bool = False,
     ) -> Assembly:
         """The operator applied without assembling it (schemes with ``matrix_free``); the
         arguments of :meth:`assemble`."""

@@ -70,6 +70,7 @@ class Brookshaw(Scheme):
         *,
         boundary: BoxBoundary | None = None,
         progress: Reporter | None = None,
+        matrix_only: bool = False,
     ) -> Assembly:
         m = mobility.scalar(geometry.cloud.points)
         coeff = kernel_sum_coefficients(geometry, m, options.mean)

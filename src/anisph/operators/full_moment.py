@@ -131,6 +131,7 @@ class FullMoment(Scheme):
         *,
         boundary: BoxBoundary | None = None,
         progress: Reporter | None = None,
+        matrix_only: bool = False,
     ) -> Assembly:
         pairs = geometry.pairs
         counts = pairs.counts

@@ -50,6 +50,7 @@ class LukyanovVuik(Scheme):
         *,
         boundary: BoxBoundary | None = None,
         progress: Reporter | None = None,
+        matrix_only: bool = False,
     ) -> Assembly:
         points = geometry.cloud.points
         m, deviatoric = mobility.split(points)
@@ -77,6 +78,7 @@ class LukyanovVuik(Scheme):
         *,
         boundary: BoxBoundary | None = None,
         progress: Reporter | None = None,
+        matrix_only: bool = False,
     ) -> Assembly:
         built = self.operator(geometry, mobility, options, progress=progress)
         built.operator = built.matrix

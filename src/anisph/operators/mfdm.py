@@ -212,6 +212,7 @@ class Mfdm(Scheme):
         *,
         boundary: BoxBoundary | None = None,
         progress: Reporter | None = None,
+        matrix_only: bool = False,
     ) -> Assembly:
         return _stencils(geometry, mobility, options, boundary, progress)
 

@@ -145,6 +145,7 @@ class Schwaiger(Scheme):
         *,
         boundary: BoxBoundary | None = None,
         progress: Reporter | None = None,
+        matrix_only: bool = False,
     ) -> Assembly:
         m = mobility.scalar(geometry.cloud.points)
         matrix = spherical_operator(

@@ -90,6 +90,7 @@ class TwoStep(Scheme):
         *,
         boundary: BoxBoundary | None = None,
         progress: Reporter | None = None,
+        matrix_only: bool = False,
     ) -> Assembly:
         tensors = mobility.evaluate(geometry.cloud.points)
         return Assembly(two_step_matrix(geometry, tensors[0] if mobility.is_constant else tensors))

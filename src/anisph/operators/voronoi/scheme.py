@@ -139,8 +139,9 @@ class Voronoi(Scheme):
         *,
         boundary: BoxBoundary | None = None,
         progress: Reporter | None = None,
+        matrix_only: bool = False,
     ) -> Assembly:
-        return _cells(geometry, mobility, options, boundary, progress)
+        return _cells(geometry, mobility, options, boundary, progress, matrix_only)
 
     def reach(self, options: VoronoiOptions, reach: Reach) -> float:
         """The points that decide a cell: empty circles of the triangulation span a few spacings
@@ -179,8 +180,10 @@ def _cells(
     options: VoronoiOptions,
     boundary: BoxBoundary | None,
     progress: Reporter | None,
+    matrix_only: bool,
 ) -> Assembly:
-    """The operator of :class:`Voronoi` (its docstring)."""
+    """The operator of :class:`Voronoi` (its docstring); with ``matrix_only`` without the
+    particle-flux operator, the boundary areas and ``smooth``."""
     samples, frame, jump_fit = options.samples, options.frame, options.jump_fit
     cloud = geometry.cloud
     pts = cloud.points
@@ -332,25 +335,28 @@ def _cells(
     matrix.sum_duplicates()
     matrix.sort_indices()
     ratio = vol / cloud.volumes
-    smooth = None if cells.method == "lattice" else uncut(a, b, same_a, same_b, n_faces, n)
-    pair_flux = flux_operator(
-        a[pair],
-        b[pair],
-        t[pair],
-        area[pair],
-        direction[pair],
-        same_a[pair],
-        same_b[pair],
-        metric,
-        n,
-    )
-    if fitted is not None and fitted.flux is not None:
-        # The fitted faces' fluxes are exact only in their sums over each cell: the
-        # particle flux is the gradient that the effective displacements give.
-        keep = np.repeat(~fitted.fitted, d).astype(np.float64)
-        pair_flux = (sp.diags(keep) @ pair_flux + fitted.flux).tocsr()
-        if smooth is not None:
-            smooth = smooth & ~fitted.fitted
+    pair_flux = smooth = area_on_box = None
+    if not matrix_only:
+        smooth = None if cells.method == "lattice" else uncut(a, b, same_a, same_b, n_faces, n)
+        pair_flux = flux_operator(
+            a[pair],
+            b[pair],
+            t[pair],
+            area[pair],
+            direction[pair],
+            same_a[pair],
+            same_b[pair],
+            metric,
+            n,
+        )
+        if fitted is not None and fitted.flux is not None:
+            # The fitted faces' fluxes are exact only in their sums over each cell: the particle
+            # flux is the gradient that the effective displacements give.
+            keep = np.repeat(~fitted.fitted, d).astype(np.float64)
+            pair_flux = (sp.diags(keep) @ pair_flux + fitted.flux).tocsr()
+            if smooth is not None:
+                smooth = smooth & ~fitted.fitted
+        area_on_box = boundary_areas(a, b, area, direction, n_faces, metric, cloud)
     # On a lattice the face fluxes are second order already (symmetric cells); on scattered
     # cells only first: there the quadratic fit takes over away from jumps (``smooth``). A patch
     # with a boundary point has a datum in its flux, not a column: the fit of its cell leaves it
@@ -375,6 +381,6 @@ def _cells(
         volumes=vol,
         boundary_rhs=None if boundary is None else data,
         pair_flux=pair_flux,
-        boundary_area=boundary_areas(a, b, area, direction, n_faces, metric, cloud),
+        boundary_area=area_on_box,
         smooth=smooth,
     )
