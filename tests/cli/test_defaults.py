@@ -112,3 +112,19 @@ def test_irregularity_gives_the_librarys_errors(tmp_path, capsys):
     for mine, theirs in zip(command["runs"], library.runs, strict=True):
         assert mine["e_p"] == pytest.approx(theirs.e_p, rel=1e-9)
         assert mine["e_u"] == pytest.approx(theirs.e_u, rel=1e-9)
+
+
+def test_solve_with_the_default_scheme_reports_the_one_that_ran(tmp_path, capsys):
+    case = tmp_path / "case.toml"
+    case.write_text(
+        '[case]\nname = "seed"\ntensor = "N"\n\n'
+        '[cloud]\ngenerator = "jitter"\nshape = [17, 17]\namplitude = 0.1\nseed = 0\n'
+    )
+    assert main(["solve", str(case), "-o", str(tmp_path / "out"), "--json", "-q"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    cloud = anisph.jitter(anisph.lattice((17, 17)), 0.1, seed=0)
+    library = anisph.solve(get_case("seed", tensor="N").problem(cloud))
+    assert summary["scheme"]["scheme"] == library.info["scheme"] == "full-moment"
+    assert summary["scheme"]["auto"] == library.info["auto"]
+    assert summary["scheme"]["flux_method"] == library.info["flux_method"]
+    assert summary["errors"]["e_p"] == pytest.approx(anisph.errors(library)["e_p"], rel=1e-9)

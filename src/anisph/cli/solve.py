@@ -353,7 +353,7 @@ def _record(
         "cloud": {"source": case.cloud_source, **cloud},
         "scheme": {
             key: info[key]
-            for key in ("scheme", "eta", "kernel", "h", "gradient", "flux_method")
+            for key in ("scheme", "auto", "eta", "kernel", "h", "gradient", "flux_method")
             if key in info
         },
         "discretisation": case.discretisation.summary(),
