@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import Delaunay, QhullError, cKDTree
 
 from .blocks import pair_blocks
+from .cells import CellFaces
 from .compiled.shapes import kernel_code
 from .compiled.shepard import shepard_sums
 from .kernels import Kernel, get_kernel
@@ -75,6 +76,10 @@ class ParticleCloud:
         (theory §11). A grid of 20 x 10 x 2 ft cells has scale (20, 10, 2): every cell is a unit
         cube to the kernels, which an isotropic kernel needs on such cells. ``None``: the
         identity (the cloud is its own reference).
+    cells : CellFaces, optional
+        The faces between the cells the particles stand for, when they come from a grid
+        (:mod:`anisph.core.cells`): the conservative scheme then takes them instead of Voronoi
+        cells, and ``volumes`` should be the cells' volumes.
     """
 
     __slots__ = (
@@ -85,6 +90,7 @@ class ParticleCloud:
         "_spacing",
         "_fields",
         "_scale",
+        "_cells",
         "_reference",
         "volume_method",
     )
@@ -98,6 +104,7 @@ class ParticleCloud:
         normals: ArrayLike | None = None,
         fields: Mapping[str, ArrayLike] | None = None,
         scale: ArrayLike | None = None,
+        cells: CellFaces | None = None,
     ) -> None:
         pts = _validate_points(points)
         n, dim = pts.shape
@@ -156,6 +163,15 @@ class ParticleCloud:
             flds[str(name)] = _readonly(arr)
         object.__setattr__(self, "_fields", flds)
         object.__setattr__(self, "_scale", None if scale is None else _validate_scale(scale, dim))
+        if cells is not None:
+            if not isinstance(cells, CellFaces):
+                raise TypeError(f"cells must be a CellFaces, got {type(cells).__name__}")
+            cells.check(n, dim)
+            if scale is not None:
+                # The two-point flux is not invariant under a stretch: the cells' faces fix the
+                # frame.
+                raise ValueError("a cloud with cells takes no scale (the faces fix the frame)")
+        object.__setattr__(self, "_cells", cells)
         object.__setattr__(self, "_reference", None)
 
     def __setattr__(self, name: str, value: object) -> None:
@@ -198,6 +214,12 @@ class ParticleCloud:
     @property
     def fields(self) -> Mapping[str, NDArray[Any]]:
         return dict(self._fields)
+
+    @property
+    def cells(self) -> CellFaces | None:
+        """The grid faces between the particles' cells (:class:`~anisph.core.cells.CellFaces`),
+        or None: a cloud without cells (the conservative scheme then builds Voronoi cells)."""
+        return self._cells
 
     @property
     def scale(self) -> NDArray[np.float64] | None:
@@ -268,6 +290,7 @@ class ParticleCloud:
             "normals": self._normals,
             "fields": self._fields,
             "scale": self._scale,
+            "cells": self._cells,
         }
         unknown = set(changes) - set(args)
         if unknown:
@@ -293,6 +316,7 @@ class ParticleCloud:
             normals=normals,
             fields={k: v[order] for k, v in self._fields.items()},
             scale=self._scale,
+            cells=None if self._cells is None else self._cells.renumbered(order),
         )
         object.__setattr__(new, "volume_method", self.volume_method)
         return new, order

@@ -7,6 +7,8 @@
 - ``voronoi`` where M jumps and voronoi is consistent for it: M a scalar multiple of its mean
   tensor (isotropic media of any contrast) or diagonal in the axes (reservoir grids; on lattices
   it is TPFA), on a box in 2D or 3D; conservative and monotone at any contrast;
+- ``voronoi`` on a cloud that carries its grid's cells (a reservoir grid's cloud): the grid's
+  own faces, two-point fluxes (TPFA on the grid), whatever the medium;
 - where M jumps and neither holds, ``voronoi`` (``brookshaw`` where voronoi does not apply) with
   an :class:`~anisph.core.exceptions.AnisphWarning`: monotone and conservative, but not consistent
   in the anisotropic part.
@@ -66,6 +68,7 @@ class Medium:
         (:func:`anisph.operators.frame.anisotropy_defect`)
     anisotropy : cond(Mbar) (:func:`anisph.operators.frame.metric_anisotropy`)
     coupling : max_I,a!=b |M_ab| / sqrt(M_aa M_bb) (0 for a diagonal field)
+    cells : whether the cloud carries its grid's cells (:attr:`ParticleCloud.cells`)
     """
 
     dim: int
@@ -74,6 +77,7 @@ class Medium:
     defect: float
     anisotropy: float
     coupling: float
+    cells: bool = False
 
     @classmethod
     def of(cls, cloud: ParticleCloud, mobility: Any) -> Medium:
@@ -86,10 +90,11 @@ class Medium:
             defect=anisotropy_defect(tensors, metric_transform(tensors)),
             anisotropy=metric_anisotropy(tensors),
             coupling=coupling(tensors),
+            cells=cloud.cells is not None,
         )
 
     @classmethod
-    def of_part(cls, part: Part, boundary: NDArray[np.bool_]) -> Medium:
+    def of_part(cls, part: Part, boundary: NDArray[np.bool_], cells: bool = False) -> Medium:
         """:meth:`of` the whole cloud from a part of it (collective): sums, extremes and flags
         over the parts' owned particles; the jump test's nearest neighbours among the part's
         particles and ghosts. ``boundary``: the part's boundary mask."""
@@ -117,6 +122,7 @@ class Medium:
             defect=float(part.reduce(defect, "max")),
             anisotropy=anisotropy_of(mean),
             coupling=float(part.reduce(coupling(mine) if len(mine) else 0.0, "max")),
+            cells=cells,
         )
 
 
@@ -139,6 +145,11 @@ def choose(cloud: ParticleCloud, mobility: Any) -> tuple[str, str]:
 def decide(medium: Medium) -> tuple[str, str]:
     """The scheme for ``medium`` and the reason (the module docstring's rules); warns where M
     jumps and voronoi is not consistent for it."""
+    if medium.cells:
+        return "voronoi", (
+            "the cloud carries its grid's cells: voronoi takes their faces (two-point fluxes on "
+            "the grid, conservative and monotone)"
+        )
     box = medium.box and medium.dim in (2, 3)
     defect = medium.defect
     if not medium.jumps:

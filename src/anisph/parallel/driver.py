@@ -246,7 +246,7 @@ def solve(
             if rank:
                 warnings.simplefilter("ignore", AnisphWarning)
             boundary = _reference(ranks, distributed, part)[0].boundary
-            name, reason = decide(Medium.of_part(whole, boundary))
+            name, reason = decide(Medium.of_part(whole, boundary, part.cells is not None))
         disc = dataclasses.replace(disc, scheme=name)
         chosen = {"scheme": name, "reason": reason}
         say(f"scheme auto: {name} ({reason})")
@@ -260,6 +260,8 @@ def solve(
         anisotropy_of(whole.log_mean),
         _positive_radius(whole) if positive else DEFAULT_MAX_RADIUS,
     )
+    # A grid's cells: every face of an owned cell within the halo (its faces are the pairs).
+    width = max(width, part.cell_reach() / dx)
     ranks.grow(physical(width))
     # The ghosts have grown: the scheme sees the part it assembles on.
     options = scheme.for_part(disc.scheme_options, _part(ranks, distributed, part))
@@ -728,6 +730,9 @@ def _flux_and_outflow(
     empty = np.diff(boundary_rows.indptr)[chosen] == 0
     reaction[empty] = np.nan
     Lp[mine] = reaction
+    if local.well_index is not None:
+        # The outflow is the scheme's own balance: a Peaceman well's production (as serially).
+        Lp += np.where(local.unknown_mask, local.well_index * p / built.volumes, 0.0)[own]
     outflow = built.volumes[own] * (local.source_values[own] + Lp)
     mobility = local.mobility_values
     flux = disc.flux_method

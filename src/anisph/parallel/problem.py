@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..core.cells import CellFaces
 from ..core.cloud import ParticleCloud
 from ..core.tensors import TensorField
 from ..system.problem import Problem, _check_length, _mask, _subset_values, _values
@@ -61,6 +62,8 @@ class Part:
     volume_method : ``ParticleCloud.volume_method`` of the whole cloud ("given" or Shepard's)
     shepard : where the cloud has no volumes, the (eta, kernel) of its Shepard volumes
         (:meth:`ParticleCloud.with_shepard_volumes`), or None for the cloud's own default
+    cells : the whole cloud's grid faces (:attr:`ParticleCloud.cells`, in the whole cloud's
+        numbers; every rank holds them all), or None
     """
 
     arrays: Mapping[str, NDArray[Any]]
@@ -70,6 +73,7 @@ class Part:
     scale: NDArray[np.float64] | None = None
     volume_method: str = "given"
     shepard: tuple[float, str] | None = None
+    cells: CellFaces | None = None
 
     @property
     def size(self) -> int:
@@ -105,6 +109,7 @@ class Part:
             spacing=cloud.spacing,
             scale=cloud.scale,
             volume_method=cloud.volume_method,
+            cells=cloud.cells,
         )
 
     def with_arrays(self, **arrays: NDArray[Any]) -> Part:
@@ -130,7 +135,16 @@ class Part:
             normals=a.get("normals"),
             fields=fields,
             scale=self.scale,
+            cells=None if self.cells is None else self.cells.restricted(a["index"]),
         )
+
+    def cell_reach(self) -> float:
+        """The longest path between the centres of two cells that share a face, |D_a| + |D_b|
+        (0 without cells): the halo must reach that far for every face of an owned cell."""
+        if self.cells is None or self.cells.n == 0:
+            return 0.0
+        c = self.cells
+        return float(np.max(np.linalg.norm(c.da, axis=1) + np.linalg.norm(c.db, axis=1)))
 
 
 @dataclass(frozen=True)
@@ -150,7 +164,16 @@ class OnCloud:
         return self.function(cloud)
 
 
-_KEYS = ("mobility", "source", "dirichlet", "neumann", "dirichlet_on", "neumann_on")
+_KEYS = (
+    "mobility",
+    "source",
+    "dirichlet",
+    "neumann",
+    "dirichlet_on",
+    "neumann_on",
+    "well_index",
+    "well_inflow",
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -169,6 +192,8 @@ class DistributedProblem:
     comm : the MPI communicator the particles are spread over
     mobility, source, dirichlet, neumann : as :class:`Problem` (arrays: one value per particle)
     dirichlet_on, neumann_on, exact_pressure, exact_flux, name : as :class:`Problem`
+    well_index, well_inflow : the Peaceman wells' sum_c WI_c and sum_c WI_c p_bh per particle
+        (:attr:`Problem.well_index`), or None
     per_particle : the data held as per-particle arrays in ``part`` (set on construction)
     """
 
@@ -183,6 +208,8 @@ class DistributedProblem:
     exact_pressure: Callable[..., Any] | None = None
     exact_flux: Callable[..., Any] | None = None
     name: str = ""
+    well_index: Any = None
+    well_inflow: Any = None
     per_particle: tuple[str, ...] = field(default=(), repr=False)
 
     def __post_init__(self) -> None:
@@ -216,7 +243,11 @@ class DistributedProblem:
         for key in ("dirichlet", "neumann"):
             if self._given(f"{key}_on") and not self._given(key):
                 raise ValueError(f"{key}_on was given without {key} data")
-        if not self._given("dirichlet") and not self._given("neumann"):
+        if (
+            not self._given("dirichlet")
+            and not self._given("neumann")
+            and not self._given("well_index")
+        ):
             raise ValueError(
                 "the problem needs Dirichlet or Neumann data: neither dirichlet nor neumann was "
                 "given"
@@ -264,6 +295,8 @@ class DistributedProblem:
             exact_pressure=problem.exact_pressure,
             exact_flux=problem.exact_flux,
             name=problem.name,
+            well_index=None if problem.well_index is None else problem.well_index[rows],
+            well_inflow=None if problem.well_inflow is None else problem.well_inflow[rows],
         )
 
     def with_part(self, part: Part) -> DistributedProblem:
@@ -340,7 +373,7 @@ class DistributedProblem:
                 if not comm.allreduce(bool((mask & owned).any()), op=MPI.LOR):
                     raise ValueError(spec.empty)
         comm.Allreduce(MPI.IN_PLACE, counts, op=MPI.SUM)
-        if not counts.any():
+        if not counts.any() and not self._given("well_index"):
             raise ValueError(
                 "the problem needs Dirichlet or Neumann data, and no particle carries either"
             )
@@ -359,13 +392,19 @@ class DistributedProblem:
             dirichlet_values=dvalues,
             neumann_mask=nmask,
             neumann_values=nvalues,
-            pure_neumann=bool(counts[0] == 0),
+            pure_neumann=bool(counts[0] == 0) and not self._given("well_index"),
             dirichlet_function=dirichlet if callable(dirichlet) else None,
             neumann_function=neumann if callable(neumann) else None,
             exact_pressure=self.exact_pressure,
             exact_flux=self.exact_flux,
             name=self.name,
+            well_index=_well_values(self.datum("well_index", cloud, arrays), cloud.n),
+            well_inflow=_well_values(self.datum("well_inflow", cloud, arrays), cloud.n),
         )
+
+
+def _well_values(value: Any, n: int) -> NDArray[np.float64] | None:
+    return None if value is None else np.broadcast_to(np.asarray(value, dtype=float), (n,))
 
 
 def _is_per_particle(key: str, value: Any) -> bool:
@@ -410,9 +449,13 @@ class LocalProblem(Problem):
         exact_pressure: Callable[..., Any] | None = None,
         exact_flux: Callable[..., Any] | None = None,
         name: str = "",
+        well_index: NDArray[np.float64] | None = None,
+        well_inflow: NDArray[np.float64] | None = None,
     ) -> None:
         self.cloud = cloud
         self.mobility = mobility
+        self.well_index = well_index
+        self.well_inflow = well_inflow
         self.name = name
         self.exact_pressure = exact_pressure
         self.exact_flux = exact_flux
@@ -452,6 +495,10 @@ class LocalProblem(Problem):
             neumann_values=neumann,
             pure_neumann=self._pure_neumann,
             name=self.name,
+            well_index=None if self.well_index is None else self.well_index / float(np.prod(scale)),
+            well_inflow=None
+            if self.well_inflow is None
+            else self.well_inflow / float(np.prod(scale)),
         )
 
     def subset(self, rows: NDArray[np.int64]) -> LocalProblem:
@@ -489,6 +536,8 @@ class LocalProblem(Problem):
             exact_pressure=self.exact_pressure,
             exact_flux=self.exact_flux,
             name=self.name,
+            well_index=None if self.well_index is None else self.well_index[rows],
+            well_inflow=None if self.well_inflow is None else self.well_inflow[rows],
         )
 
 

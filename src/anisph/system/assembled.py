@@ -142,6 +142,14 @@ def assemble_system(
     # the flux from its faces.
     volumes = problem.cloud.volumes if built.volumes is None else built.volumes
     unassembled = not built.assembled
+    well_index = getattr(problem, "well_index", None)
+    if well_index is not None:
+        if unassembled:
+            raise ValueError(
+                "Peaceman wells need an assembled operator: solve with matrix_free=False"
+            )
+        # The wells' terms WI (p_bh - p_I) / V_I join the unknown rows of L and the data.
+        L = (L - sp.diags(np.where(problem.unknown_mask, well_index / volumes, 0.0))).tocsr()
     info: dict[str, Any] = dict(built.diagnostics)
     if timings is not None:
         timings["assembly"] = time.perf_counter() - t0
@@ -165,6 +173,8 @@ def assemble_system(
         R, neumann_data = rows.matrix, rows.rhs
         info.update(rows.diagnostics)
     b = rhs(problem)
+    if well_index is not None:
+        b += np.where(problem.unknown_mask, problem.well_inflow / volumes, 0.0)
     boundary_rhs = built.boundary_rhs
     if boundary_rhs is not None:
         # The data terms of the boundary particles' own rows (voronoi's patches reported where

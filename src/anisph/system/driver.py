@@ -351,6 +351,9 @@ def solve(
             Lp[held] += boundary_rhs[held]
         # A scheme without rows at its boundary particles (mfdm) has no reactions there.
         Lp[held[np.diff(built.boundary_rows.indptr) == 0]] = np.nan
+    if problem.well_index is not None:
+        # The outflow is the scheme's own balance: a Peaceman well's production at its particles.
+        Lp += np.where(problem.unknown_mask, problem.well_index * p / volumes, 0.0)
     outflow = volumes * (problem.source_values + Lp)
     mobility = problem.mobility_values
     if flux == "pairs":

@@ -6,6 +6,9 @@ Which particle carries which condition:
   particles when only ``neumann`` is given. They must be boundary particles with outward normals.
 - **Dirichlet** particles: ``dirichlet_on`` (mask or callable); by default every boundary particle
   that is not Neumann. Interior Dirichlet particles (wells) are allowed.
+- **Wells** (``wells``, :class:`~anisph.system.wells.WellCondition`): the particles of a
+  fixed-pressure well are Dirichlet particles at its pressure; a Peaceman well adds
+  WI_c (p_bh - p_c) to the balance of each of its particles (:mod:`anisph.system.wells`).
 - Every other particle is an unknown with an interior row of the scheme.
 
 Ghost layer: build the cloud with ``lattice(..., ghost_layers=k)`` (a band outside the box whose
@@ -23,6 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..core.cloud import ParticleCloud
 from ..core.tensors import TensorField
+from .wells import WellCondition, Wells, check_wells
 
 Field = float | ArrayLike | Callable[..., ArrayLike]
 
@@ -47,7 +51,16 @@ class Problem:
         Known solution, used by :func:`anisph.errors` and written to output files.
     exact_flux : callable(points) -> (N, d), optional
     name : str, optional
+    wells : sequence of WellCondition, optional
+        Fixed-pressure wells (their particles join the Dirichlet particles) and Peaceman wells
+        (their terms join the rows of their particles); rates in
+        :attr:`anisph.Solution.well_rates`.
     """
+
+    well_index: NDArray[np.float64] | None = None
+    """Per particle, sum_c WI_c of the Peaceman wells, or None (no Peaceman well)."""
+    well_inflow: NDArray[np.float64] | None = None
+    """Per particle, sum_c WI_c p_bh of the Peaceman wells, or None."""
 
     def __init__(
         self,
@@ -62,6 +75,7 @@ class Problem:
         exact_pressure: Callable[..., ArrayLike] | None = None,
         exact_flux: Callable[..., ArrayLike] | None = None,
         name: str = "",
+        wells: WellCondition | list[WellCondition] | tuple[WellCondition, ...] | None = None,
     ) -> None:
         if not isinstance(cloud, ParticleCloud):
             raise TypeError(f"cloud must be a ParticleCloud, got {type(cloud).__name__}")
@@ -104,6 +118,15 @@ class Problem:
                 if dirichlet_on is None
                 else _mask(dirichlet_on, pts, "dirichlet_on")
             )
+        self.wells: Wells = check_wells(() if wells is None else wells, n)
+        held, held_values = self.wells.held(n)
+        if (held & (dmask | nmask)).any():
+            k = int(np.argmax(held & (dmask | nmask)))
+            raise ValueError(
+                f"particle {k} is in a fixed-pressure well and also a Dirichlet or Neumann particle"
+            )
+        user_dmask = dmask
+        dmask = dmask | held
         if (dmask & nmask).any():
             k = int(np.argmax(dmask & nmask))
             raise ValueError(f"particle {k} is tagged both Dirichlet and Neumann")
@@ -117,17 +140,24 @@ class Problem:
                 raise ValueError(
                     "neumann data needs a cloud with outward normals of its boundary particles"
                 )
-        if not dmask.any() and not nmask.any():
+        if not dmask.any() and not nmask.any() and not self.wells.any_peaceman:
             raise ValueError(
-                "the problem needs Dirichlet or Neumann data: neither dirichlet nor neumann was "
-                "given"
+                "the problem needs Dirichlet or Neumann data or wells: neither dirichlet nor "
+                "neumann nor wells was given"
             )
         self.dirichlet_mask = dmask
         self.neumann_mask = nmask
         self.unknown_mask = ~(dmask | nmask)
 
         self.source_values = _values(source, pts, "source")
-        self.dirichlet_values = _subset_values(dirichlet, pts, dmask, "dirichlet")
+        values = np.zeros(n)
+        values[user_dmask] = _subset_values(dirichlet, pts, user_dmask, "dirichlet")
+        values[held] = held_values[held]
+        self.dirichlet_values = values[dmask]
+        index, inflow = self.wells.terms(n)
+        # Per particle: sum_c WI_c and sum_c WI_c p_bh of the Peaceman wells (None: none).
+        self.well_index = index if self.wells.any_peaceman else None
+        self.well_inflow = inflow if self.wells.any_peaceman else None
         # Kept for schemes that need the data off the particles (mfdm's boundary points).
         self.dirichlet_function = dirichlet if callable(dirichlet) else None
         self.neumann_function = neumann if callable(neumann) else None
@@ -160,6 +190,20 @@ class Problem:
         if self.neumann_mask.any():
             length = np.linalg.norm(self.cloud.normals[self.neumann_mask] * scale, axis=1)
             neumann = self.neumann_values / length
+        det = float(np.prod(scale))
+        # Rates scale by det S (Q = det S Q'): so do the well indices. The fixed wells' particles
+        # are among the Dirichlet particles already.
+        wells = [
+            WellCondition(name, p, v, wi / det)
+            for name, p, v, wi in zip(
+                self.wells.names,
+                self.wells.particles,
+                self.wells.pressure,
+                self.wells.index,
+                strict=True,
+            )
+            if wi is not None
+        ]
         return Problem(
             ref,
             mobility=self.mobility.in_frame(scale),
@@ -169,13 +213,14 @@ class Problem:
             dirichlet_on=self.dirichlet_mask if self.dirichlet_mask.any() else None,
             neumann_on=self.neumann_mask if self.neumann_mask.any() else None,
             name=self.name,
+            wells=wells,
         )
 
     @property
     def pure_neumann(self) -> bool:
         """True when no particle has a Dirichlet value (the constant is then fixed by a zero
         mean)."""
-        return not self.dirichlet_mask.any()
+        return not self.dirichlet_mask.any() and self.well_index is None
 
 
 def _mask(

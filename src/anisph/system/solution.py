@@ -98,6 +98,26 @@ class Solution:
         return float(chosen.sum())
 
     @property
+    def well_rates(self) -> dict[str, float]:
+        """Each well's rate into the medium, {name: rate} (positive: injection), for the wells
+        of the problem (:mod:`anisph.system.wells`): sum_c WI_c (p_bh - p_c) for a Peaceman
+        well, minus the outflow of its particles (their reaction) for a fixed-pressure one. In
+        the units of the solve: mobility times pressure times length (a deck's rates are these
+        times its Darcy constant, :attr:`anisph.io.cornerpoint.CornerPointGrid.darcy`)."""
+        wells = getattr(self.problem, "wells", None)
+        if wells is None or not wells.names:
+            return {}
+        rates: dict[str, float] = {}
+        for name, p, v, wi in zip(
+            wells.names, wells.particles, wells.pressure, wells.index, strict=True
+        ):
+            if wi is None:
+                rates[name] = -self.boundary_flux(p)
+            else:
+                rates[name] = float(np.sum(wi * (v - self.pressure[p])))
+        return rates
+
+    @property
     def cloud(self) -> Any:
         return self.problem.cloud
 

@@ -35,6 +35,7 @@ from .cells import (
     lattice_cells,
 )
 from .fluxes import flux_operator, uncut
+from .grid import grid_assembly
 from .patches import (
     boundary_areas,
     dirichlet_at,
@@ -186,6 +187,8 @@ def _cells(
     particle-flux operator, the boundary areas and ``smooth``."""
     samples, frame, jump_fit = options.samples, options.frame, options.jump_fit
     cloud = geometry.cloud
+    if cloud.cells is not None:
+        return grid_assembly(cloud, mobility, matrix_only)
     pts = cloud.points
     n, d = pts.shape
     if boundary is not None:

@@ -1,0 +1,162 @@
+"""Wells of a problem: fixed-pressure cells or Peaceman connections at a bottom-hole pressure.
+
+A :class:`WellCondition` names the particles a well is completed in. Without a well index the
+particles are held at the well's pressure (Dirichlet particles inside the domain: the cells of a
+fixed-pressure well); with one, each connection c adds the inflow
+
+    q_c = WI_c (p_bh - p_c)
+
+to its particle's balance (Peaceman's well model, :func:`anisph.io.cornerpoint.wells.peaceman_index`
+gives WI for a deck's completions), so row I of the system reads
+-(L p)_I + (WI_I / V_I) p_I = g_I + WI_I p_bh / V_I. A well's rate is the flow into the medium:
+sum_c q_c for a Peaceman well, the reaction of its held particles for a fixed one
+(:attr:`anisph.Solution.well_rates`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["WellCondition", "check_wells"]
+
+
+@dataclass(frozen=True, eq=False)
+class WellCondition:
+    """One well of a :class:`~anisph.Problem` (module docstring).
+
+    Parameters
+    ----------
+    name : str
+    particles : (m,) particle indices, or an (N,) boolean mask (turned into indices by the
+        problem)
+    pressure : float
+        The bottom-hole pressure (Peaceman) or the held pressure (fixed).
+    index : (m,) array of well indices WI_c >= 0 (one per connection, in the units of the
+        solve: mobility times length, no Darcy constant), or None for a fixed-pressure well
+    """
+
+    name: str
+    particles: ArrayLike
+    pressure: float
+    index: ArrayLike | None = None
+
+    @property
+    def peaceman(self) -> bool:
+        """Whether the well has well indices (else its particles are held at its pressure)."""
+        return self.index is not None
+
+
+@dataclass(frozen=True, eq=False)
+class Wells:
+    """The wells of a problem on a cloud of ``n`` particles, checked.
+
+    Attributes
+    ----------
+    names : the wells' names, in the order given
+    particles : per well, its particles (indices)
+    pressure : per well, its pressure
+    index : per well, its WI per particle, or None (fixed)
+    """
+
+    names: tuple[str, ...]
+    particles: tuple[NDArray[np.int64], ...]
+    pressure: tuple[float, ...]
+    index: tuple[NDArray[np.float64] | None, ...]
+
+    def held(self, n: int) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+        """The particles of the fixed-pressure wells (N,) and their pressures there (N,)."""
+        mask = np.zeros(n, dtype=bool)
+        values = np.zeros(n)
+        for p, v, wi in zip(self.particles, self.pressure, self.index, strict=True):
+            if wi is None:
+                mask[p] = True
+                values[p] = v
+        return mask, values
+
+    def terms(self, n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """sum_c WI_c and sum_c WI_c p_bh per particle, (N,) each (the Peaceman wells)."""
+        index = np.zeros(n)
+        inflow = np.zeros(n)
+        for p, v, wi in zip(self.particles, self.pressure, self.index, strict=True):
+            if wi is not None:
+                np.add.at(index, p, wi)
+                np.add.at(inflow, p, wi * v)
+        return index, inflow
+
+    @property
+    def any_peaceman(self) -> bool:
+        return any(wi is not None for wi in self.index)
+
+
+def check_wells(wells: Sequence[WellCondition], n: int) -> Wells:
+    """The wells ``wells`` of a problem on ``n`` particles as :class:`Wells`.
+
+    Raises
+    ------
+    TypeError
+        An item that is not a :class:`WellCondition`.
+    ValueError
+        Duplicate names, particles out of range, no particles, a well index of the wrong length
+        or negative, a non-finite pressure, two fixed wells holding one particle at different
+        pressures.
+    """
+    if isinstance(wells, WellCondition):
+        wells = [wells]
+    names: list[str] = []
+    parts: list[NDArray[np.int64]] = []
+    pressures: list[float] = []
+    indices: list[NDArray[np.float64] | None] = []
+    for w in wells:
+        if not isinstance(w, WellCondition):
+            raise TypeError(f"wells: expected WellCondition items, got {type(w).__name__}")
+        name = str(w.name)
+        if name in names:
+            raise ValueError(f"wells: two wells are named {name!r}")
+        p = np.asarray(w.particles)
+        if p.dtype == bool:
+            if p.shape != (n,):
+                raise ValueError(f"well {name!r}: a mask must have shape ({n},), got {p.shape}")
+            p = np.flatnonzero(p)
+        try:
+            p = p.astype(np.int64, casting="safe").reshape(-1)
+        except TypeError:
+            raise TypeError(f"well {name!r}: particles must be integer indices or a mask") from None
+        if p.size == 0:
+            raise ValueError(f"well {name!r}: no particles")
+        if p.min() < 0 or p.max() >= n:
+            raise ValueError(f"well {name!r}: particle numbers must lie in [0, {n})")
+        pressure = float(w.pressure)
+        if not np.isfinite(pressure):
+            raise ValueError(f"well {name!r}: pressure must be finite, got {w.pressure!r}")
+        wi = None
+        if w.index is not None:
+            wi = np.asarray(w.index, dtype=np.float64).reshape(-1)
+            if wi.size == 1:
+                wi = np.full(p.shape, float(wi[0]))
+            if wi.shape != p.shape:
+                raise ValueError(
+                    f"well {name!r}: {wi.size} well indices for {p.size} particles (one per "
+                    "particle)"
+                )
+            if not (np.isfinite(wi) & (wi >= 0)).all():
+                raise ValueError(f"well {name!r}: well indices must be finite and >= 0")
+        names.append(name)
+        parts.append(p)
+        pressures.append(pressure)
+        indices.append(wi)
+    out = Wells(tuple(names), tuple(parts), tuple(pressures), tuple(indices))
+    seen = np.full(n, np.nan)
+    for name, p, v, wi in zip(names, parts, pressures, indices, strict=True):
+        if wi is None:
+            clash = ~np.isnan(seen[p]) & (seen[p] != v)
+            if clash.any():
+                raise ValueError(
+                    f"well {name!r}: particle {int(p[clash][0])} is held by another well at a "
+                    "different pressure"
+                )
+            seen[p] = v
+    return out
