@@ -1,4 +1,5 @@
-"""read_grid: SPE10's spe_perm.dat (the real file first) and Eclipse keyword decks."""
+"""read_grid: SPE10's spe_perm.dat (the real file first) and Eclipse decks (Cartesian ones here;
+corner-point decks in tests/io/eclipse)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import numpy as np
 import pytest
 
 from anisph.core.exceptions import AnisphWarning
+from anisph.io.cornerpoint.grid import CornerPointGrid
+from anisph.io.grids import CartesianGrid
 from anisph.io.reservoir import read_grid
 
 
@@ -163,8 +166,8 @@ INCLUDE
 COPY
  PERMX PERMY /
 /
-PORO
- 24*0.2 /
+SATNUM
+ 24*1 /
 PERMZ
 {_fmt(kz * 10.0)}/
 MULTIPLY
@@ -176,7 +179,7 @@ PERMX
  this is never read
 """
     path = _deck(tmp_path, body)
-    with pytest.warns(AnisphWarning, match=r"deck\.data: skipped keywords PORO \(line 20\)"):
+    with pytest.warns(AnisphWarning, match=r"deck\.data: skipped keywords SATNUM \(line 20\)"):
         grid = read_grid(path)
     assert grid.shape == SHAPE
     assert grid.cell_size == (25.0, 30.0, 2.5)
@@ -327,12 +330,13 @@ def test_include_cycle(tmp_path):
         read_grid(_deck(tmp_path, GOOD_HEAD + "INCLUDE\n'a.inc' /\n", "bad.data"))
 
 
-def test_non_uniform_dx(tmp_path):
-    _raises(
-        tmp_path,
-        "DIMENS\n4 3 2 /\nDXV\n10 10 20 10 /\n",
-        r"DXV \(line 3\): DXV varies \(10 to 20\): only uniform cell sizes per axis are supported",
-    )
+def test_non_uniform_dx_is_a_corner_point_grid(tmp_path):
+    body = "DIMENS\n4 3 2 /\nDXV\n10 10 20 10 /\nDY\n24*1 /\nDZ\n24*1 /\n" + PERMS
+    grid = read_grid(_deck(tmp_path, body))
+    assert isinstance(grid, CornerPointGrid) and grid.n_active == N
+    # Cell centres along x: 5, 15, 30, 45 (the cumulated sizes' midpoints).
+    np.testing.assert_allclose(grid.centres[:4, 0], [5.0, 15.0, 30.0, 45.0], rtol=1e-14)
+    np.testing.assert_allclose(grid.volumes[:4], [10.0, 10.0, 20.0, 10.0], rtol=1e-13)
 
 
 def test_missing_dx(tmp_path):
@@ -343,17 +347,16 @@ def test_missing_permz(tmp_path):
     _raises(tmp_path, GOOD_HEAD + "PERMX\n24*1 /\nPERMY\n24*1 /\n", r"PERMZ missing")
 
 
-def test_actnum_zeros(tmp_path):
-    _raises(
-        tmp_path,
-        GOOD_HEAD + "ACTNUM\n5*1 0 18*1 /\n" + PERMS,
-        r"ACTNUM \(line 9\): 1 inactive cells .*\(2, 2, 1\).*not supported",
-    )
+def test_actnum_zeros_give_inactive_cells(tmp_path):
+    grid = read_grid(_deck(tmp_path, GOOD_HEAD + "ACTNUM\n5*1 0 18*1 /\n" + PERMS))
+    assert isinstance(grid, CornerPointGrid) and grid.n_active == N - 1
+    assert not grid.active[1 + 4 * 1] and grid.active.sum() == N - 1  # cell (2, 2, 1)
+    assert grid.info["actnum_inactive"] == 1
 
 
 def test_actnum_ones_accepted(tmp_path):
     grid = read_grid(_deck(tmp_path, GOOD_HEAD + "ACTNUM\n24*1 /\n" + PERMS))
-    assert grid.shape == SHAPE
+    assert isinstance(grid, CartesianGrid) and grid.shape == SHAPE
 
 
 def test_shape_disagrees_with_dimens(tmp_path):
@@ -366,11 +369,15 @@ def test_shape_disagrees_with_dimens(tmp_path):
 
 
 def test_copy_with_box(tmp_path):
-    _raises(
-        tmp_path,
-        GOOD_HEAD + "PERMX\n24*1 /\nCOPY\nPERMX PERMY 1 2 1 3 1 2 /\n/\n",
-        r"COPY \(line 11\), record on line 12: a box.*whole-grid",
+    body = (
+        GOOD_HEAD
+        + "PERMX\n24*1 /\nPERMY\n24*2 /\nPERMZ\n24*3 /\nCOPY\nPERMX PERMY 1 2 1 3 1 2 /\n/\n"
     )
+    grid = read_grid(_deck(tmp_path, body))
+    # PERMY is PERMX's 1 in the cells i = 1, 2 of every row, else its own 2.
+    want = np.tile([1.0, 1.0, 2.0, 2.0], 6)
+    np.testing.assert_array_equal(grid.permeability[:, 1], want)
+    np.testing.assert_array_equal(grid.permeability[:, 0], 1.0)
 
 
 def test_copy_with_full_box_accepted(tmp_path):
@@ -379,13 +386,19 @@ def test_copy_with_full_box_accepted(tmp_path):
     assert np.array_equal(grid.permeability, np.full((N, 3), 3.0))
 
 
-def test_tops_varies(tmp_path):
-    _raises(tmp_path, GOOD_HEAD + "TOPS\n11*100 101 /\n", r"TOPS \(line 9\): TOPS varies")
+def test_tops_varies_is_a_corner_point_grid(tmp_path):
+    grid = read_grid(_deck(tmp_path, GOOD_HEAD + "TOPS\n11*100 101 /\n" + PERMS))
+    assert isinstance(grid, CornerPointGrid)
+    # Cell (4, 3, 1) starts at 101, the others of the top layer at 100; DZ = 1.
+    np.testing.assert_allclose(grid.centres[:12, 2], [100.5] * 11 + [101.5], rtol=1e-14)
+    np.testing.assert_allclose(grid.centres[12:, 2], [101.5] * 11 + [102.5], rtol=1e-14)
 
 
-def test_unsupported_box(tmp_path):
+def test_unsupported_keyword(tmp_path):
     _raises(
-        tmp_path, GOOD_HEAD + "BOX\n1 2 1 2 1 1 /\n", r"BOX \(line 9\): boxes are not supported"
+        tmp_path,
+        GOOD_HEAD + "OPERATE\n PERMX 1 4 1 3 1 2 'MULTX' PERMX 2 /\n/\n",
+        r"OPERATE \(line 9\): OPERATE is not supported",
     )
 
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -28,7 +28,11 @@ import scipy.sparse.linalg as spla
 from numpy.typing import ArrayLike, NDArray
 
 from ..core.exceptions import SolverError
+from ..io.cornerpoint.grid import CornerPointGrid
 from ..io.grids import SIDES, CartesianGrid
+
+if TYPE_CHECKING:
+    from .cells import CellTPFASolution
 
 __all__ = ["AMG_THRESHOLD", "TPFASolution", "effective_permeability", "tpfa"]
 
@@ -294,14 +298,21 @@ def _solve(
 
 
 def tpfa(
-    grid: CartesianGrid,
+    grid: CartesianGrid | CornerPointGrid,
     dirichlet: Mapping[str, DirichletValue] | None = None,
-    wells: Mapping[tuple[int, ...], float] | None = None,
+    wells: Mapping[tuple[int, ...], float] | str | Mapping[str, str] | None = None,
     source: ArrayLike | None = None,
     tol: float = 1e-10,
     solver: str = "auto",
-) -> TPFASolution:
+    **cornerpoint: Any,
+) -> TPFASolution | CellTPFASolution:
     """Solve -div(K grad p) = g on ``grid`` with the two-point flux approximation.
+
+    A :class:`~anisph.io.cornerpoint.grid.CornerPointGrid` goes to
+    :func:`anisph.reference.cells.tpfa_cells` (``wells``, ``source``, ``tol``, ``solver`` and the
+    keywords ``cornerpoint``: ``pressures``, ``darcy``; no ``dirichlet``), which returns a
+    :class:`~anisph.reference.cells.CellTPFASolution`. The rest of this docstring is the
+    :class:`CartesianGrid`'s.
 
     Parameters
     ----------
@@ -347,9 +358,24 @@ def tpfa(
     eliminated: M_ff p_f = b_f - M_fw p_w on the free cells f, which keeps M_ff symmetric positive
     definite for CG.
     """
+    if isinstance(grid, CornerPointGrid):
+        from .cells import tpfa_cells
+
+        if dirichlet is not None:
+            raise ValueError(
+                "dirichlet: a CornerPointGrid has no Dirichlet sides; its wells close the problem"
+            )
+        return tpfa_cells(grid, wells, source=source, tol=tol, solver=solver, **cornerpoint)
+    if cornerpoint:
+        raise TypeError(
+            f"tpfa: {', '.join(sorted(cornerpoint))} only for a CornerPointGrid, got a "
+            f"{type(grid).__name__}"
+        )
     t0 = time.perf_counter()
     if not isinstance(grid, CartesianGrid):
-        raise TypeError(f"grid must be a CartesianGrid, got {type(grid).__name__}")
+        raise TypeError(
+            f"grid must be a CartesianGrid or a CornerPointGrid, got {type(grid).__name__}"
+        )
     if solver not in _SOLVERS:
         raise ValueError(f"solver must be one of {', '.join(_SOLVERS)}, got {solver!r}")
     tol = _check_tol(tol)
