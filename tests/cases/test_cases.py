@@ -247,6 +247,7 @@ def test_registry_lists_every_case():
         "smooth-heterogeneous",
         "wells",
         "spe10",
+        "deck",
     }
     # fvca5-2 (pure Neumann data) has its own checks in test_fvca5.py
     assert {name for name, _ in CASE_SPECS} | {"fvca5-2"} == set(exact_cases())

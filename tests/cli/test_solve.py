@@ -3,6 +3,7 @@ progress and errors."""
 
 from __future__ import annotations
 
+import csv
 import json
 import textwrap
 import tomllib
@@ -13,6 +14,7 @@ import meshio
 import numpy as np
 import pytest
 
+import anisph
 from anisph.cli import main
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -26,14 +28,20 @@ def test_the_examples_are_shipped():
         "fvca5_mesh.toml",
         "eclipse_grid.toml",
         "spe10_layer.toml",
+        "spe9_deck.toml",
     }
     assert (EXAMPLES / "data" / "small_grid.grdecl").is_file()
 
 
 def _grid_file(case: Path) -> Path | None:
     """The reservoir grid file a case file's [cloud] reads, or None."""
-    grid = tomllib.loads(case.read_text(encoding="utf-8"))["cloud"].get("grid")
+    grid = tomllib.loads(case.read_text(encoding="utf-8")).get("cloud", {}).get("grid")
     return None if grid is None else case.parent / grid
+
+
+def _is_deck(case: Path) -> bool:
+    table = tomllib.loads(case.read_text(encoding="utf-8")).get("case", {})
+    return isinstance(table, dict) and table.get("name") == "deck"
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +62,10 @@ def test_each_example_runs_and_writes_its_three_files(example_runs, case):
         pytest.skip(f"{case.name}: its grid file {_grid_file(case)} is absent")
     code, out = example_runs[case.stem]
     assert code == 0
-    assert sorted(p.name for p in out.iterdir()) == ["solution.png", "solution.vtu", "summary.json"]
+    files = ["solution.png", "solution.vtu", "summary.json"]
+    if _is_deck(case):
+        files += ["cells.csv", "cells.vtu", "wells.csv"]
+    assert sorted(p.name for p in out.iterdir()) == sorted(files)
     summary = json.loads((out / "summary.json").read_text())
     n = summary["cloud"]["n"]
     mesh = meshio.read(out / "solution.vtu")
@@ -80,10 +91,13 @@ def test_each_example_runs_and_writes_its_three_files(example_runs, case):
     assert summary["sizes"]["n"] == n and summary["sizes"]["nnz"] > n
     assert summary["solver"]["residual"] < 1e-8
     # What the case file asked for, and that it is what ran.
-    assert summary["discretisation"]["scheme"] == summary["scheme"]["scheme"]
+    if summary["discretisation"]["scheme"] == "auto":
+        assert summary["scheme"]["auto"]["scheme"] == summary["scheme"]["scheme"]
+    else:
+        assert summary["discretisation"]["scheme"] == summary["scheme"]["scheme"]
     assert summary["discretisation"]["eta"] == summary["scheme"]["eta"]
     assert summary["solver_options"]["tol"] >= summary["solver"]["residual"]
-    assert {"pairs", "assembly", "solve", "load", "write", "plot"} <= set(summary["timings"])
+    assert {"assembly", "solve", "load", "write", "plot"} <= set(summary["timings"])
     if "errors" in summary:
         assert {"pressure_error", "flux_error"} <= set(mesh.point_data)
         # Sanity band for the examples' data (a wrong source expression gives e_p of order 1).
@@ -280,3 +294,27 @@ def test_help_shows_examples(capsys):
     assert info.value.code == 0
     text = capsys.readouterr().out
     assert "examples:" in text and "anisph solve examples/" in text and "-o OUT" in text
+
+
+def test_deck_example_writes_cells_wells_and_units(example_runs):
+    """The SPE9 deck with Peaceman wells: a hexahedron and a CSV row per active cell, a row per
+    well, FIELD units, rates that balance (no other source) and the injector's rate the
+    reference's (Eclipse's transmissibilities and well indices)."""
+    code, out = example_runs["spe9_deck"]
+    assert code == 0
+    mesh = meshio.read(out / "cells.vtu")
+    assert mesh.cells[0].type == "hexahedron" and len(mesh.cells[0].data) == 9000
+    pressure = mesh.cell_data["pressure"][0]
+    assert 0.0 <= pressure.min() and pressure.max() <= 1.0
+    with open(out / "cells.csv", encoding="utf-8") as f:
+        rows = list(csv.reader(f))
+    assert rows[0][:5] == ["cell", "i", "j", "k", "x"] and len(rows) == 9001
+    with open(out / "wells.csv", encoding="utf-8") as f:
+        wells = list(csv.DictReader(f))
+    assert len(wells) == 26
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["units"]["system"] == "FIELD" and summary["units"]["pressure"] == "psi"
+    rates = summary["well_rates"]
+    assert abs(sum(rates.values())) < 1e-8 * rates["INJE1"]
+    reference = anisph.cases.get_case("deck", wells="peaceman").reference()
+    assert rates["INJE1"] == pytest.approx(reference.well_rates["INJE1"], rel=1e-8)

@@ -7,6 +7,7 @@ import dataclasses
 from typing import Any
 
 from .base import Case
+from .deck import DeckCase
 from .fvca5 import (
     FVCA5Test2,
     FVCA5Test3,
@@ -38,6 +39,7 @@ CASES: dict[str, type[Case]] = {
         SmoothHeterogeneousCase,
         WellsCase,
         Spe10Case,
+        DeckCase,
     )
 }
 """Case classes by registry name."""

@@ -19,6 +19,8 @@ import numpy as np
 from ..analysis.errors import errors
 from ..cases.casefile import load_case
 from ..core.exceptions import SolverError
+from ..io.cells import deck_units, write_cells, write_well_rates
+from ..io.cornerpoint.grid import CornerPointGrid
 from ..io.plotting import plot_solution
 from ..io.points import WRITE_FORMATS, write
 from ..system.solution import Solution
@@ -36,7 +38,11 @@ anisph.cases.casefile or the files in examples/.
 Output: OUT/solution.vtu (open in ParaView: pressure, flux, mobility, volume, boundary flags,
 errors when the exact solution is known), OUT/solution.png (pressure colour map with flux arrows;
 a mid-plane slice in 3D) and OUT/summary.json (case, scheme, sizes, timings, solver, errors; the
-outward flux through each Dirichlet side of a grid, "side_fluxes", negative where flow enters).
+outward flux through each Dirichlet side of a grid, "side_fluxes", negative where flow enters;
+"units"; the wells' rates, positive into the reservoir, "well_rates"). A deck case ([case] name =
+"deck") also writes OUT/cells.vtu (the active cells as hexahedra, for ParaView or ResInsight),
+OUT/cells.csv (a row per cell) and OUT/wells.csv (the rates in the solve's units and in rb/day or
+rm3/day per cP).
 
 examples:
   anisph solve examples/seed_jitter.toml -o out/seed
@@ -44,6 +50,7 @@ examples:
   anisph solve examples/layered.toml -o out/layered -q --json > summary.json
   anisph solve examples/eclipse_grid.toml -o out/eclipse
   anisph solve examples/spe10_layer.toml -o out/spe10      # needs SPE10's spe_perm.dat.gz
+  anisph solve examples/spe9_deck.toml -o out/spe9         # the shipped SPE9 deck, Peaceman wells
   mpiexec -n 4 anisph solve examples/seed_jitter.toml -o out/seed --backend petsc
   anisph solve examples/seed_jitter.toml --backend petsc --petsc-options "-pc_type hypre"
 
@@ -144,7 +151,48 @@ def summary(
             out["side_fluxes"] = case.side_fluxes(solution)
         except ValueError:
             out["side_fluxes"] = None
+    out.update(_well_summary(solution, case))
     return out
+
+
+def _well_summary(solution: Solution, case: Any) -> dict[str, Any]:
+    """The units of the rates, and the wells' rates where the problem has wells: in the solve's
+    units and, on a deck, as reservoir rates (:mod:`anisph.io.cells`)."""
+    grid = case.grid
+    out: dict[str, Any] = {}
+    if isinstance(grid, CornerPointGrid):
+        out["units"] = deck_units(grid)
+    else:
+        dim = solution.cloud.dim
+        out["units"] = {
+            "rate": "mobility x pressure x length"
+            + ("" if dim == 3 else f"^{dim - 2} (per unit thickness)" if dim == 2 else "^-1"),
+            "note": "the case's own units: no unit system is known for it",
+        }
+    rates = solution.well_rates
+    if rates:
+        out["well_rates_solve"] = rates
+        if isinstance(grid, CornerPointGrid):
+            out["well_rates"] = {name: rate * grid.darcy for name, rate in rates.items()}
+    return out
+
+
+def _cell_files(solution: Solution, case: Any, out_dir: Path) -> list[str]:
+    """A deck's results per cell (VTU hexahedra, CSV) and its wells' rates (CSV)."""
+    grid = case.grid
+    if not isinstance(grid, CornerPointGrid):
+        return []
+    files = [
+        str(write_cells(solution, grid, out_dir / "cells.vtu")),
+        str(write_cells(solution, grid, out_dir / "cells.csv")),
+    ]
+    rates = solution.well_rates
+    if rates:
+        problem = solution.problem
+        pressures = dict(zip(problem.wells.names, problem.wells.pressure, strict=True))
+        kinds = {name: w.kind for name, w in grid.wells.items()}
+        files.append(str(write_well_rates(rates, out_dir / "wells.csv", grid, kinds, pressures)))
+    return files
 
 
 def run(args: argparse.Namespace) -> int:
@@ -179,6 +227,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     files = [str(write(solution, out_dir / "solution.vtu"))]
     files += [str(write(solution, out_dir / f"solution{fmt}")) for fmt in extra]
+    files += _cell_files(solution, case, out_dir)
     timings["write"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     png = out_dir / "solution.png"

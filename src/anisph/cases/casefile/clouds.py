@@ -99,6 +99,12 @@ def grid_cloud(
         grid = read_grid(r.path.parent / value, shape=shape, cell_size=cell_size)
     except (ValueError, TypeError) as exc:
         raise type(exc)(f"{r.path}: {where} grid: {exc}") from None
+    if not isinstance(grid, CartesianGrid):
+        raise r.error(
+            f"{where} grid",
+            f"{value} is a corner-point (or non-uniform, faulted, partly inactive) deck: solve it "
+            f'as [case] name = "deck", path = "{value}" (its cells, wells and their pressures)',
+        )
     text = f"grid {value}"
     if "select" in table:
         picks = _select(r, table["select"])

@@ -9,18 +9,20 @@ from pathlib import Path
 from typing import Any
 
 from ...core.progress import Reporter
+from ...io.cornerpoint.grid import CornerPointGrid
 from ...io.grids import CartesianGrid, side_mask
 from ...system.driver import solve
 from ...system.options import Discretisation, SolverOptions
 from ...system.problem import Problem
 from ...system.solution import Solution
+from ..deck import DeckCase
 from .boundary import boundary_from_table
 from .clouds import cloud_from_table
 from .exact import exact_solution
 from .mobility import field_tensor, mobility_from_table
 from .options import solve_options
 from .schema import BOUNDARY, CLOUD, MOBILITY, SCHEME, SOLVER, SOURCE, TOP, Reader, read_toml
-from .values import data_value, top_case
+from .values import data_value, own_files, own_wells, top_case
 
 
 @dataclass(frozen=True)
@@ -37,7 +39,7 @@ class CaseFile:
     solver_options : the [solver] table as :class:`~anisph.system.options.SolverOptions`
     cloud_source : a one-line description of where the cloud came from
     grid : the :class:`~anisph.io.grids.CartesianGrid` of a ``[cloud] grid`` (after ``select``),
-        else None
+        the :class:`~anisph.io.cornerpoint.CornerPointGrid` of a deck case, else None
     dirichlet_sides : the sides of [boundary] ``dirichlet_sides`` (names of
         :data:`~anisph.io.grids.SIDES`), in the file's order
     """
@@ -49,7 +51,7 @@ class CaseFile:
     discretisation: Discretisation = field(default_factory=Discretisation)
     solver_options: SolverOptions = field(default_factory=SolverOptions)
     cloud_source: str = ""
-    grid: CartesianGrid | None = None
+    grid: CartesianGrid | CornerPointGrid | None = None
     dirichlet_sides: tuple[str, ...] = ()
 
     def side_fluxes(self, solution: Solution) -> dict[str, float]:
@@ -104,9 +106,22 @@ def load_case(path: str | os.PathLike[str]) -> CaseFile:
     solver = r.table(doc, "solver", SOLVER) or {}
     discretisation, solver_options = solve_options(r, scheme, solver)
     cloud_table = r.table(doc, "cloud", CLOUD)
-    if cloud_table is None:
-        raise r.error("", "the [cloud] table is required")
-    cloud, cloud_source, grid = cloud_from_table(r, cloud_table, discretisation)
+    if cloud_table is not None:
+        cloud, cloud_source, grid = cloud_from_table(r, cloud_table, discretisation)
+    elif case is not None and case.own_cloud:
+        # A case with its own grid (a deck, spe10): its cloud, the grid's cells.
+        case = own_wells(r, doc, own_files(r, case))
+        try:
+            cloud, grid = case.cloud(), case.grid()  # type: ignore[attr-defined]
+        except (ValueError, TypeError) as exc:
+            raise type(exc)(f"{path}: [case]: {exc}") from None
+        cloud_source = case.label
+    else:
+        raise r.error(
+            "", "the [cloud] table is required (or a [case] with its own grid: deck, spe10)"
+        )
+    if "wells" in doc and not isinstance(case, DeckCase):
+        raise r.error("[[wells]]", 'wells of one\'s own need a deck: [case] name = "deck"')
     if case is not None and case.dim != cloud.dim:
         raise r.error(
             "[case] name", f"case {case.name!r} is {case.dim}D, the cloud is {cloud.dim}D"

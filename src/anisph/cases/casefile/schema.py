@@ -25,8 +25,12 @@ TOP = (
     "exact",
     "scheme",
     "solver",
+    "wells",
 )
 """The keys of the top level: the tables and the file's name and description."""
+
+WELL = ("name", "cells", "kind", "pressure", "diameter", "skin", "direction")
+"""The keys of one [[wells]] table (a deck case's own well)."""
 
 CLOUD_SOURCES: dict[str, tuple[str, ...]] = {
     "generator": (

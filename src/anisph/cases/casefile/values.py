@@ -8,7 +8,9 @@ the top is a case reference too (:func:`top_case`).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -18,7 +20,7 @@ from ...core.cloud import ParticleCloud
 from ...io.expressions import Expression, parse, parse_condition
 from ..base import Case
 from ..registry import get_case
-from .schema import Reader, describe
+from .schema import WELL, Reader, describe
 
 
 def expression(
@@ -161,3 +163,63 @@ def top_case(r: Reader, doc: Mapping[str, Any]) -> Case | None:
         raise r.error("[case]", "needs a name (one of the cases of anisph.cases)")
     spec = {("case" if k == "name" else k): v for k, v in table.items()}
     return case_reference(r, spec, "[case]")
+
+
+def own_files(r: Reader, case: Case) -> Case:
+    """``case`` with its ``path`` option (a deck, an SPE10 file) taken relative to the case
+    file's folder, as the [cloud] files are; a shipped deck's name stays a name."""
+    given = getattr(case, "path", None)
+    if given is None:
+        return case
+    target = r.path.parent / str(given)
+    if Path(str(given)).is_absolute() or not target.is_file():
+        return case
+    return dataclasses.replace(case, path=str(target))  # type: ignore[type-var]
+
+
+def own_wells(r: Reader, doc: Mapping[str, Any], case: Case) -> Case:
+    """``case`` (a deck case) with the wells of the file's [[wells]] tables added: each a name,
+    ``cells`` ([[i, j, k], ...], 1-based), and optionally kind, pressure, diameter, skin,
+    direction (:class:`~anisph.cases.deck.DeckCase` ``own_wells``)."""
+    if "wells" not in doc:
+        return case
+    tables = doc["wells"]
+    if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
+        raise r.error("[[wells]]", f"must be an array of tables, got {describe(tables)}", TypeError)
+    wells: dict[str, dict[str, Any]] = {}
+    for k, table in enumerate(tables):
+        where = f"[[wells]] {k + 1}"
+        r.keys(table, WELL, where)
+        name = r.string(table, "name", where)
+        if name is None:
+            raise r.error(where, "needs a name")
+        if name in wells:
+            raise r.error(where, f"two wells are named {name!r}")
+        cells = table.get("cells")
+        if not (
+            isinstance(cells, list)
+            and cells
+            and all(
+                isinstance(c, list)
+                and len(c) == 3
+                and all(isinstance(v, int) and not isinstance(v, bool) for v in c)
+                for c in cells
+            )
+        ):
+            raise r.error(
+                f"{where} cells", f"must be a list of [i, j, k] (1-based), got {describe(cells)}"
+            )
+        spec: dict[str, Any] = {"cells": cells}
+        kind = r.string(table, "kind", where, ("injector", "producer"))
+        direction = r.string(table, "direction", where, ("X", "Y", "Z"))
+        for key, value in (
+            ("kind", kind),
+            ("direction", direction),
+            ("pressure", r.number(table, "pressure", where)),
+            ("diameter", r.number(table, "diameter", where)),
+            ("skin", r.number(table, "skin", where)),
+        ):
+            if value is not None:
+                spec[key] = value
+        wells[name] = spec
+    return dataclasses.replace(case, own_wells=wells)  # type: ignore[type-var]

@@ -1,0 +1,60 @@
+"""The distributed solve on a grid's own cells equals the serial one: a box of cells with
+fixed-pressure and Peaceman wells, and the shipped SPE9 deck."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import anisph
+from anisph.system.wells import WellCondition
+from tests.operators.test_voronoi_grid import box_cells
+
+from .conftest import SIZES, needs_mpi, split
+
+pytestmark = needs_mpi
+
+TOL = 1e-8
+
+
+def _box(peaceman: bool) -> anisph.Problem:
+    rng = np.random.default_rng(5)
+    cloud, tensors = box_cells((9, 7, 3), (2.0, 1.0, 0.5), np.exp(rng.normal(0, 1.5, (189, 3))))
+    wells = [
+        WellCondition("I", [0, 63], 1.0, [0.4, 0.3] if peaceman else None),
+        WellCondition("P", [188], 0.0, [0.5] if peaceman else None),
+    ]
+    return anisph.Problem(cloud, tensors, wells=wells)
+
+
+def _deck(wells: str) -> anisph.Problem:
+    case = anisph.cases.get_case("deck", wells=wells)
+    return case.problem(case.cloud())
+
+
+PROBLEMS = {
+    "box-fixed": lambda: _box(False),
+    "box-peaceman": lambda: _box(True),
+    "spe9-fixed": lambda: _deck("fixed"),
+}
+
+
+@pytest.mark.parametrize("size", SIZES)
+@pytest.mark.parametrize("name", list(PROBLEMS))
+def test_cells_equal_serial(name, size):
+    comm = split(size)
+    if comm is None:
+        return
+    problem = PROBLEMS[name]()
+    reference = anisph.solve(problem, tol=1e-12)
+    solution = anisph.parallel.solve(problem, tol=1e-12, comm=comm)
+    gathered = solution.gather()
+    if comm.Get_rank() == 0:
+        assert solution.info["scheme"] == "voronoi"
+        dp = np.abs(gathered["pressure"] - reference.pressure).max()
+        assert dp < TOL * np.abs(reference.pressure).max()
+        # The wells' production is the scheme's balance at their particles, rank by rank.
+        np.testing.assert_allclose(
+            gathered["outflow"], reference.outflow, atol=1e-8 * np.abs(reference.outflow).max()
+        )
+    comm.Free()
