@@ -40,6 +40,9 @@ nitpick_ignore_regex = [
     ("py:(class|obj)", r"(np|sp|npt)\..+"),  # the aliases the annotations import them as
     ("py:(class|obj)", r"NDArray|ArrayLike|optional|default.*|array_like|callable|.*\(.*\)"),
     ("py:(class|obj)", r"(int|float|str|bool|bytes|tuple|list|dict|set|type|object)(\[.*)?"),
+    # A type alias in a signature autodoc renders unevaluated (tpfa's return names a class of a
+    # module that imports two_point: a TYPE_CHECKING import).
+    ("py:class", r"DirichletValue"),
 ]
 exclude_patterns = ["_build", "examples/README.txt", "sg_execution_times.rst"]
 html_theme = "alabaster"

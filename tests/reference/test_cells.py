@@ -6,13 +6,13 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
 
 import anisph.reference
+from anisph.cases.deck import DECKS
 from anisph.core.exceptions import AnisphWarning, SolverError
 from anisph.io.cornerpoint.grid import DARCY, Connections, CornerPointGrid
 from anisph.io.cornerpoint.wells import peaceman_index
@@ -21,7 +21,7 @@ from anisph.reference.cells import CellTPFASolution, tpfa_cells
 
 from ..io.cornerpoint.handmade import box_record, make_well
 
-SPE9_CP = Path("/work/shared/data/spe9/SPE9_CP.DATA")
+SPE9_CP = DECKS["spe9"]
 
 
 def lognormal(n, sigma, seed):

@@ -7,7 +7,14 @@
 :mod:`~anisph.io.grids`
     Cartesian reservoir grids (:class:`CartesianGrid`) and their particle clouds
 :mod:`~anisph.io.reservoir`
-    :func:`~anisph.io.reservoir.read_grid`: SPE10's ``spe_perm.dat`` and Eclipse-style keyword files
+    :func:`~anisph.io.reservoir.read_grid`: SPE10's ``spe_perm.dat`` and Eclipse decks
+:mod:`~anisph.io.eclipse`
+    Eclipse decks: the keywords, their meaning, the grid built from them (and OPM's reader)
+:mod:`~anisph.io.cornerpoint`
+    corner-point grids (:class:`~anisph.io.cornerpoint.CornerPointGrid`): cells, connections,
+    transmissibilities, wells
+:mod:`~anisph.io.cells`
+    a deck's results per cell (VTU hexahedra, CSV) and its wells' rates
 :mod:`~anisph.io.expressions`
     the whitelisted expression language of case files
 :mod:`~anisph.io.plotting`

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["WellCondition", "check_wells"]
+__all__ = ["WellCondition", "Wells", "check_wells"]
 
 
 @dataclass(frozen=True, eq=False)

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from anisph.cases.deck import DECKS
 from anisph.core.exceptions import AnisphWarning
 from anisph.io.cornerpoint import transmissibility as tr
 from anisph.io.cornerpoint.grid import DARCY
@@ -21,10 +21,10 @@ from anisph.io.cornerpoint.transmissibility import (
 
 from .handmade import box_record
 
-SPE9_CP = Path("/work/shared/data/spe9/SPE9_CP.DATA")
+SPE9_CP = DECKS["spe9"]
 
-# Darcy's constant of FIELD units from the exact conversions (mD ft psi / cP -> rb/day); DARCY
-# holds Eclipse's rounded 0.001127, so it is used only to compare with OPM's exact values.
+# Darcy's constant of FIELD units from the exact conversions (mD ft psi / cP -> rb/day), computed
+# here independently of DARCY; Eclipse's rounded 0.001127 differs from it by 1e-4.
 EXACT_FIELD = 9.869233e-16 * 0.3048 * 6894.757293168 / 1e-3 / 0.158987294928 * 86400.0
 
 
@@ -159,8 +159,9 @@ def spe9():
 
 
 def test_spe9_agrees_with_opm_flow(spe9):
-    # With Darcy's constant from the exact unit conversions the halves-and-harmonic-sum formula
-    # reproduces OPM's float32 values to their precision; with Eclipse's rounded 0.001127 to 1e-4.
+    # With Darcy's constant from the exact unit conversions (DARCY's) the halves-and-harmonic-sum
+    # formula reproduces OPM's float32 values to their precision; with Eclipse's rounded 0.001127
+    # only to 1e-4.
     t = transmissibilities(spe9, darcy=False)
     c = spe9.connections
     nx, ny, _ = spe9.shape
@@ -172,4 +173,5 @@ def test_spe9_agrees_with_opm_flow(spe9):
             f = np.flatnonzero((g[c.a] == cell) & (g[c.b] == cell + step) & (c.direction == axis))
             assert f.size == 1
             assert t[f[0]] * EXACT_FIELD == pytest.approx(ref, rel=1e-6)
-            assert t[f[0]] * DARCY["FIELD"] == pytest.approx(ref, rel=2e-4)
+            assert t[f[0]] * DARCY["FIELD"] == pytest.approx(ref, rel=1e-6)
+            assert t[f[0]] * 0.001127 != pytest.approx(ref, rel=5e-5)

@@ -6,18 +6,18 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from anisph.cases.deck import DECKS
 from anisph.core.exceptions import AnisphWarning
 from anisph.io.cornerpoint.grid import DARCY
 from anisph.io.cornerpoint.wells import cell_dimensions, peaceman_index
 
 from .handmade import box_record, make_well
 
-SPE9_CP = Path("/work/shared/data/spe9/SPE9_CP.DATA")
+SPE9_CP = DECKS["spe9"]
 EXACT_FIELD = 9.869233e-16 * 0.3048 * 6894.757293168 / 1e-3 / 0.158987294928 * 86400.0
 
 

@@ -4,6 +4,7 @@ transmissibilities and well factors against OPM's own (its simulator's INIT file
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -13,8 +14,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("opm")
+REQUIRE = os.environ.get("ANISPH_REQUIRE_OPM") == "1"
+"""Set by .ci/run: OPM missing is then a failure, not a skip."""
 
+if REQUIRE:
+    import opm  # noqa: F401
+else:
+    pytest.importorskip("opm")
+
+from anisph.cases.deck import DECKS  # noqa: E402
 from anisph.io.cornerpoint.transmissibility import transmissibilities  # noqa: E402
 from anisph.io.cornerpoint.wells import peaceman_index  # noqa: E402
 from anisph.io.eclipse import opm as opm_reader  # noqa: E402
@@ -22,7 +30,7 @@ from anisph.io.eclipse.opm import read_opm  # noqa: E402
 
 DATA = Path(__file__).parent / "data"
 FAULT = DATA / "FAULT.DATA"
-SPE9 = Path("/work/shared/data/spe9")
+SPE9 = DECKS["spe9"].parent
 
 # OPM's Darcy constants, from its SI units: darcy = 1 cP cm^2 / (s atm) = 1e-7 / 101325 m^2,
 # ft = 0.3048 m, cP = 1e-3 Pa s, psi = 6894.757293168361 Pa, rb = 0.158987294928 m^3,
@@ -261,7 +269,8 @@ _FLOW_INIT = textwrap.dedent(
 
 def opm_init(deck: Path, out: Path) -> dict[str, np.ndarray]:
     """The INIT and EGRID arrays OPM's simulator writes for ``deck`` (which has INIT in GRID)."""
-    pytest.importorskip("opm.simulators")
+    if not REQUIRE:
+        pytest.importorskip("opm.simulators")
     from opm.io.ecl import EclFile
 
     run = subprocess.run(
@@ -272,6 +281,7 @@ def opm_init(deck: Path, out: Path) -> dict[str, np.ndarray]:
     )
     base = out / deck.stem.upper()
     if run.returncode != 0 or not base.with_suffix(".INIT").exists():
+        assert not REQUIRE, f"OPM's simulator wrote no INIT file for {deck.name}: {run.stderr}"
         pytest.skip(f"OPM's simulator wrote no INIT file for {deck.name}: {run.stderr[-500:]}")
     arrays = {}
     for suffix in (".INIT", ".EGRID"):

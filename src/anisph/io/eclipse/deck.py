@@ -20,9 +20,11 @@
 
 Keywords that change the flow model in ways not represented here (``NNC``, ``MULTREGT``,
 ``OPERATE``, ``PORV``, local refinements, radial or dual-porosity grids ...) are refused; other
-keywords with data (PVT and saturation tables, the SUMMARY section, the schedule after its first
-time step ...) are skipped and named in one :class:`~anisph.core.exceptions.AnisphWarning` per
-file.
+keywords with data are skipped: in the GRID, EDIT and SCHEDULE sections they are named in one
+:class:`~anisph.core.exceptions.AnisphWarning` per file; those of RUNSPEC (dimensions), PROPS
+(PVT and saturation tables), REGIONS, SOLUTION, SUMMARY and of the schedule after its first time
+step enter no pressure solve and are only listed in :attr:`Deck.skipped` (a warning says that the
+schedule was read up to its first time step).
 
 Errors are :class:`ValueError` whose message names the file, the keyword and its line.
 """
