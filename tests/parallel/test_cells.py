@@ -3,6 +3,8 @@ fixed-pressure and Peaceman wells, and the shipped SPE9 deck."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -10,7 +12,7 @@ import anisph
 from anisph.system.wells import WellCondition
 from tests.operators.test_voronoi_grid import box_cells
 
-from .conftest import SIZES, needs_mpi, split
+from .conftest import SIZES, WORLD, needs_mpi, split
 
 pytestmark = needs_mpi
 
@@ -36,6 +38,7 @@ PROBLEMS = {
     "box-fixed": lambda: _box(False),
     "box-peaceman": lambda: _box(True),
     "spe9-fixed": lambda: _deck("fixed"),
+    "spe9-peaceman": lambda: _deck("peaceman"),
 }
 
 
@@ -57,4 +60,26 @@ def test_cells_equal_serial(name, size):
         np.testing.assert_allclose(
             gathered["outflow"], reference.outflow, atol=1e-8 * np.abs(reference.outflow).max()
         )
+    comm.Free()
+
+
+def test_deck_case_file_equals_serial():
+    """``anisph solve examples/spe9_deck.toml --backend petsc``'s problem: the deck read whole on
+    every rank (Peaceman wells), solved in parts, equals the serial solve."""
+    from anisph.parallel import casefile as distributed_cases
+
+    comm = split(WORLD)
+    example = Path(__file__).resolve().parents[2] / "examples" / "spe9_deck.toml"
+    serial = anisph.load_case(example).solve()
+    case = distributed_cases.load_case(example, comm)
+    solution = anisph.parallel.solve(
+        case.problem,
+        comm=comm,
+        discretisation=case.discretisation,
+        solver_options=case.solver_options,
+    )
+    gathered = solution.gather()
+    if comm.Get_rank() == 0:
+        scale = np.abs(serial.pressure).max()
+        assert np.abs(gathered["pressure"] - serial.pressure).max() < 1e-8 * scale
     comm.Free()

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ..cases.casefile import load_case as serial_load_case
 from ..cases.casefile.boundary import side_values
 from ..cases.casefile.clouds import generator_spec, grid_cloud
 from ..cases.casefile.exact import exact_solution
@@ -76,6 +77,19 @@ def load_case(path: str | os.PathLike[str], comm: Any) -> DistributedCase:
     solver = r.table(doc, "solver", SOLVER) or {}
     discretisation, solver_options = solve_options(r, scheme, solver)
     cloud_table = r.table(doc, "cloud", CLOUD)
+    if cloud_table is None and case is not None and case.own_cloud:
+        # A case with its own grid (a deck): every rank reads it whole, as the serial loader
+        # does, and keeps its block of the problem.
+        whole = serial_load_case(path)
+        return DistributedCase(
+            path=path,
+            name=whole.name,
+            description=whole.description,
+            problem=DistributedProblem.from_problem(whole.problem, comm),
+            discretisation=whole.discretisation,
+            solver_options=whole.solver_options,
+            cloud_source=whole.cloud_source,
+        )
     if cloud_table is None:
         raise r.error("", "the [cloud] table is required")
     part, cloud_source, is_grid = _part(r, cloud_table, discretisation, comm)
