@@ -89,6 +89,8 @@ class DeckCase(Case):
     only_own_wells: bool = False
 
     name: ClassVar[str] = "deck"
+    shipped: ClassVar[tuple[str, ...]] = tuple(DECKS)
+    """Names ``path`` may give instead of a file (:data:`DECKS`)."""
     dim: ClassVar[int] = 3
     exact: ClassVar[bool] = False
     own_cloud: ClassVar[bool] = True

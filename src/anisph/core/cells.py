@@ -57,9 +57,8 @@ class CellFaces:
     axis_b: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
-        a = np.asarray(self.a, dtype=np.int64).reshape(-1)
+        a, b = (_indices(getattr(self, k), k) for k in ("a", "b"))
         f = a.shape[0]
-        b = np.asarray(self.b, dtype=np.int64).reshape(-1)
         if b.shape != (f,):
             raise ValueError(f"b must have {f} entries like a, got {b.shape[0]}")
         object.__setattr__(self, "a", a)
@@ -80,7 +79,11 @@ class CellFaces:
         }
         if len(shapes) != 1:
             raise ValueError("area, da, db (and axis_a, axis_b) must have the same shape")
-        m = np.broadcast_to(np.asarray(self.multiplier, dtype=np.float64), (f,)).copy()
+        m = np.asarray(self.multiplier, dtype=np.float64).reshape(-1)
+        if m.size == 1:
+            m = np.full(f, float(m[0]))
+        if m.shape != (f,):
+            raise ValueError(f"multiplier must be one number or {f}, got {m.size}")
         if not (np.isfinite(m) & (m >= 0)).all():
             raise ValueError("multiplier must be finite and >= 0")
         object.__setattr__(self, "multiplier", m)
@@ -144,6 +147,13 @@ class CellFaces:
             t = np.where((t_a > 0) & (t_b > 0), t_a * t_b / (t_a + t_b), 0.0)
         t = np.where(on_face, t_a, t)
         return self.multiplier * t
+
+
+def _indices(value: ArrayLike, name: str) -> NDArray[np.int64]:
+    v = np.asarray(value).reshape(-1)
+    if v.size and v.dtype.kind not in "iu":
+        raise TypeError(f"{name} must be integer particle numbers, got dtype {v.dtype}")
+    return v.astype(np.int64)
 
 
 def _half(

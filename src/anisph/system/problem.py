@@ -155,6 +155,13 @@ class Problem:
         values[held] = held_values[held]
         self.dirichlet_values = values[dmask]
         index, inflow = self.wells.terms(n)
+        acting = (index > 0) & ~self.unknown_mask
+        if acting.any():
+            k = int(np.argmax(acting))
+            raise ValueError(
+                f"particle {k} has a Peaceman well connection and Dirichlet or Neumann data: its "
+                "row is the condition's, the well's term would not act"
+            )
         # Per particle: sum_c WI_c and sum_c WI_c p_bh of the Peaceman wells (None: none).
         self.well_index = index if self.wells.any_peaceman else None
         self.well_inflow = inflow if self.wells.any_peaceman else None

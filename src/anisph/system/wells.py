@@ -101,8 +101,7 @@ def check_wells(wells: Sequence[WellCondition], n: int) -> Wells:
         An item that is not a :class:`WellCondition`.
     ValueError
         Duplicate names, particles out of range, no particles, a well index of the wrong length
-        or negative, a non-finite pressure, two fixed wells holding one particle at different
-        pressures.
+        or negative, a non-finite pressure, a particle of a fixed well in another well.
     """
     if isinstance(wells, WellCondition):
         wells = [wells]
@@ -117,6 +116,8 @@ def check_wells(wells: Sequence[WellCondition], n: int) -> Wells:
         if name in names:
             raise ValueError(f"wells: two wells are named {name!r}")
         p = np.asarray(w.particles)
+        if p.size == 0:
+            raise ValueError(f"well {name!r}: no particles")
         if p.dtype == bool:
             if p.shape != (n,):
                 raise ValueError(f"well {name!r}: a mask must have shape ({n},), got {p.shape}")
@@ -149,14 +150,23 @@ def check_wells(wells: Sequence[WellCondition], n: int) -> Wells:
         pressures.append(pressure)
         indices.append(wi)
     out = Wells(tuple(names), tuple(parts), tuple(pressures), tuple(indices))
-    seen = np.full(n, np.nan)
-    for name, p, v, wi in zip(names, parts, pressures, indices, strict=True):
+    # A particle held by a fixed well has an identity row: no other well can act on it, and two
+    # wells' reactions at one particle cannot be told apart.
+    owner = np.full(n, -1, dtype=np.int64)
+    for k, (p, wi) in enumerate(zip(parts, indices, strict=True)):
         if wi is None:
-            clash = ~np.isnan(seen[p]) & (seen[p] != v)
-            if clash.any():
+            taken = owner[p] >= 0
+            if taken.any():
                 raise ValueError(
-                    f"well {name!r}: particle {int(p[clash][0])} is held by another well at a "
-                    "different pressure"
+                    f"well {names[k]!r}: particle {int(p[taken][0])} is also held by well "
+                    f"{names[owner[p][taken][0]]!r}"
                 )
-            seen[p] = v
+            owner[p] = k
+    for k, (p, wi) in enumerate(zip(parts, indices, strict=True)):
+        if wi is not None and (owner[p] >= 0).any():
+            j = int(p[owner[p] >= 0][0])
+            raise ValueError(
+                f"well {names[k]!r}: particle {j} is held at a fixed pressure by well "
+                f"{names[owner[j]]!r}; a Peaceman connection there would act on an identity row"
+            )
     return out

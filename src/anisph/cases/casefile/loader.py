@@ -122,6 +122,12 @@ def load_case(path: str | os.PathLike[str]) -> CaseFile:
         )
     if "wells" in doc and not isinstance(case, DeckCase):
         raise r.error("[[wells]]", 'wells of one\'s own need a deck: [case] name = "deck"')
+    if "wells" in doc and (cloud_table is not None or "boundary" in doc):
+        raise r.error(
+            "[[wells]]",
+            "the wells act through the deck case's own cloud and conditions: drop [cloud] and "
+            "[boundary]",
+        )
     if case is not None and case.dim != cloud.dim:
         raise r.error(
             "[case] name", f"case {case.name!r} is {case.dim}D, the cloud is {cloud.dim}D"

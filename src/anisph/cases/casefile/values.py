@@ -169,12 +169,14 @@ def own_files(r: Reader, case: Case) -> Case:
     """``case`` with its ``path`` option (a deck, an SPE10 file) taken relative to the case
     file's folder, as the [cloud] files are; a shipped deck's name stays a name."""
     given = getattr(case, "path", None)
-    if given is None:
+    if given is None or Path(str(given)).is_absolute():
         return case
     target = r.path.parent / str(given)
-    if Path(str(given)).is_absolute() or not target.is_file():
+    if target.is_file():
+        return dataclasses.replace(case, path=str(target))  # type: ignore[type-var]
+    if str(given) in getattr(case, "shipped", ()):
         return case
-    return dataclasses.replace(case, path=str(target))  # type: ignore[type-var]
+    raise r.error("[case] path", f"{given}: no such file next to the case file ({target})")
 
 
 def own_wells(r: Reader, doc: Mapping[str, Any], case: Case) -> Case:
@@ -222,4 +224,8 @@ def own_wells(r: Reader, doc: Mapping[str, Any], case: Case) -> Case:
             if value is not None:
                 spec[key] = value
         wells[name] = spec
-    return dataclasses.replace(case, own_wells=wells)  # type: ignore[type-var]
+    given = dict(getattr(case, "own_wells", {}))
+    both = sorted(set(given) & set(wells))
+    if both:
+        raise r.error("[[wells]]", f"{', '.join(both)} also in the [case] table's own_wells")
+    return dataclasses.replace(case, own_wells={**given, **wells})  # type: ignore[type-var]

@@ -195,7 +195,9 @@ class CornerPointGrid:
         orthogonal frame."""
         k = self.permeability * np.stack([self.ntg, self.ntg, np.ones_like(self.ntg)], axis=1)
         r = self.frames()
-        return np.einsum("nab,nb,ncb->nac", r, k, r)
+        tensors = np.einsum("nab,nb,ncb->nac", r, k, r)
+        # Symmetric to the last bit (an SPD check compares entries exactly).
+        return 0.5 * (tensors + np.swapaxes(tensors, 1, 2))
 
     def cell_faces(self) -> CellFaces:
         """The connections as the :class:`~anisph.core.cells.CellFaces` of :meth:`cloud`:

@@ -2,10 +2,11 @@
 (:class:`~anisph.core.cells.CellFaces`) instead of a Voronoi tessellation of the particles.
 
 (L p)_I = sum_J T_IJ (p_J - p_I) / V_I with the two-point transmissibilities of the faces,
-T = m / (1 / T_I + 1 / T_J), T_I = |(M_I A) . D_I| / |D_I|^2 (:mod:`anisph.core.cells`), V_I the
-cells' volumes (the cloud's). On a K-orthogonal grid this is the two-point flux approximation of
-the grid itself (Eclipse's transmissibilities where M_I is diag(k) in the cell's axes). Faces to
-particles on the grid's boundary (D_J = 0) carry the boundary condition of that particle.
+T = m / (1 / T_I + 1 / T_J), T_I = (e_I . M_I e_I) |A . D_I| / |D_I|^2 (:mod:`anisph.core.cells`;
+e_I the direction the face's half reads its mobility along), V_I the cells' volumes (the
+cloud's). With a grid's cell tensors and axes these are Eclipse's transmissibilities: the
+two-point flux approximation of the grid itself. Faces to particles on the grid's boundary
+(D_J = 0) carry the boundary condition of that particle.
 """
 
 from __future__ import annotations
