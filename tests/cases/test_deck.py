@@ -299,3 +299,24 @@ def test_problem_from_the_case_equals_one_built_by_hand():
     np.testing.assert_allclose(
         anisph.solve(case.problem(cloud)).pressure, by_hand.pressure, rtol=1e-14
     )
+
+
+def test_rate_controlled_injector_equals_the_reference():
+    """SPE9's injector at its deck rate (5000 rb/day per cP), producers at bottom-hole pressure
+    0: the scheme and the reference find the same bottom-hole pressure and pressures, and the
+    injector's rate is the prescribed one."""
+    case = anisph.cases.get_case("deck", wells="peaceman", rates={"INJE1": 5000.0})
+    solution = anisph.solve(case.problem())
+    reference = case.reference()
+    assert solution.well_rates["INJE1"] * case.darcy == pytest.approx(5000.0, rel=1e-9)
+    assert reference.well_rates["INJE1"] == pytest.approx(5000.0, rel=1e-9)
+    assert solution.well_pressures["INJE1"] == pytest.approx(
+        reference.well_pressures["INJE1"], rel=1e-9
+    )
+    cells = solution.cloud.fields["cell"]
+    scale = np.abs(reference.pressure).max()
+    np.testing.assert_allclose(solution.pressure, reference.pressure[cells], atol=1e-9 * scale)
+    with pytest.raises(ValueError, match="rates need wells='peaceman'"):
+        anisph.cases.get_case("deck", rates={"INJE1": 1.0})
+    with pytest.raises(ValueError, match="rates names unknown wells NOPE"):
+        anisph.cases.get_case("deck", wells="peaceman", rates={"NOPE": 1.0}).well_pressures()

@@ -364,3 +364,19 @@ def test_amg_agrees_with_direct(box):
     assert amg.info["solver"] == "amg" and amg.info["iterations"] > 0
     np.testing.assert_allclose(amg.pressure, direct.pressure, atol=1e-9)
     assert isinstance(direct.matrix, sp.csr_matrix)
+
+
+def test_rate_control_finds_the_bottom_hole_pressure_of_its_rate():
+    """The reference at bottom-hole pressures, then with the injector's rate prescribed: the
+    same pressure field, and the injector's bottom-hole pressure the one given before."""
+    grid = anisph.read_grid(SPE9_CP) if SPE9_CP.is_file() else None
+    if grid is None:
+        pytest.skip(f"{SPE9_CP} is not here")
+    first = tpfa_cells(grid, wells="peaceman", pressures={"INJE1": 3.0})
+    q = first.well_rates["INJE1"]
+    second = tpfa_cells(grid, wells="peaceman", rates={"INJE1": q})
+    assert second.well_pressures["INJE1"] == pytest.approx(3.0, rel=1e-9)
+    assert second.well_rates["INJE1"] == pytest.approx(q, rel=1e-9)
+    np.testing.assert_allclose(second.pressure, first.pressure, rtol=1e-9, atol=1e-12)
+    with pytest.raises(ValueError, match="is not a Peaceman well in use"):
+        tpfa_cells(grid, wells="fixed", rates={"INJE1": q})

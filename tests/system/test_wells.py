@@ -420,3 +420,43 @@ def test_matrix_free_refuses_peaceman_wells():
     message = "Peaceman wells need an assembled operator: solve with matrix_free=False"
     with pytest.raises(ValueError, match=message):
         anisph.solve(peaceman, scheme="lukyanov-vuik", matrix_free=True)
+
+
+# -- rate control ----------------------------------------------------------------------------------
+
+
+def test_a_rate_controlled_well_takes_the_pressure_that_gives_its_rate():
+    """Solve at bottom-hole pressures, read the injector's rate, then prescribe that rate: the
+    solve finds the same bottom-hole pressure and pressure field (superposition, 2 solves)."""
+    rng = np.random.default_rng(1)
+    cloud, tensors = box_cells((8, 6), (1.0, 1.0), np.exp(rng.normal(0, 1, (48, 2))))
+    by_pressure = [WellCondition("I", [0, 1], 2.5, [0.5, 0.2]), WellCondition("P", [47], 0.0, 0.7)]
+    first = anisph.solve(anisph.Problem(cloud, tensors, wells=by_pressure), tol=1e-12)
+    q = first.well_rates["I"]
+    by_rate = [
+        WellCondition("I", [0, 1], None, [0.5, 0.2], rate=q),
+        WellCondition("P", [47], 0.0, 0.7),
+    ]
+    second = anisph.solve(anisph.Problem(cloud, tensors, wells=by_rate), tol=1e-12)
+    assert second.well_pressures["I"] == pytest.approx(2.5, rel=1e-10)
+    assert second.well_rates["I"] == pytest.approx(q, rel=1e-10)
+    assert sum(second.well_rates.values()) == pytest.approx(0.0, abs=1e-10)
+    np.testing.assert_allclose(second.pressure, first.pressure, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(second.matrix @ second.pressure, second.rhs, atol=1e-10)
+
+
+def test_rate_control_errors():
+    cloud, tensors = chain()
+    with pytest.raises(ValueError, match="give either a pressure or a rate"):
+        check_wells([WellCondition("I", [0], 1.0, 1.0, rate=2.0)], 3)
+    with pytest.raises(ValueError, match="give either a pressure or a rate"):
+        check_wells([WellCondition("I", [0], None, 1.0)], 3)
+    with pytest.raises(ValueError, match="a rate needs well indices"):
+        check_wells([WellCondition("I", [0], None, rate=2.0)], 3)
+    # Only rates: the pressure level is not determined.
+    wells = [
+        WellCondition("I", [0], None, 1.0, rate=1.0),
+        WellCondition("P", [2], None, 1.0, rate=-1.0),
+    ]
+    with pytest.raises(ValueError, match="give one well a pressure"):
+        anisph.solve(anisph.Problem(cloud, tensors, wells=wells), solver="direct")

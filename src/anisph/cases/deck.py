@@ -78,6 +78,9 @@ class DeckCase(Case):
         needed by Peaceman wells), added to the deck's (a deck's well of the same name is
         replaced)
     only_own_wells : drop the deck's wells, keep ``own_wells`` only
+    rates : {well name: rate}, Peaceman wells under rate control (``wells="peaceman"``): the
+        rate into the reservoir in rb/day (rm3/day) per cP, positive for injection; the
+        bottom-hole pressure is solved for (``solution.well_pressures``)
     """
 
     path: str | None = None
@@ -87,6 +90,7 @@ class DeckCase(Case):
     pressures: Mapping[str, float] = field(default_factory=dict)
     own_wells: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     only_own_wells: bool = False
+    rates: Mapping[str, float] = field(default_factory=dict)
 
     name: ClassVar[str] = "deck"
     shipped: ClassVar[tuple[str, ...]] = tuple(DECKS)
@@ -97,6 +101,8 @@ class DeckCase(Case):
 
     def __post_init__(self) -> None:
         check_choice(self.wells, WELL_MODELS, "wells", self.name)
+        if self.rates and self.wells != "peaceman":
+            raise ValueError("deck: rates need wells='peaceman' (rate control needs well indices)")
         for key in ("injector", "producer"):
             if not np.isfinite(float(getattr(self, key))):
                 raise ValueError(f"deck: {key} must be a finite pressure")
@@ -164,6 +170,12 @@ class DeckCase(Case):
         """{well name: pressure}: injectors at ``injector``, producers at ``producer``, unless
         ``pressures`` names them."""
         wells = self.grid().wells
+        unknown = sorted(set(self.rates) - set(wells))
+        if unknown:
+            raise ValueError(
+                f"deck: rates names unknown wells {', '.join(unknown)}; the deck's wells: "
+                f"{', '.join(wells)}"
+            )
         given = {
             name: float(spec["pressure"])
             for name, spec in self.own_wells.items()
@@ -212,7 +224,12 @@ class DeckCase(Case):
                 from ..io.cornerpoint.wells import peaceman_index
 
                 index = peaceman_index(grid, well, darcy=False)
-            out.append(WellCondition(name, where, pressure, index))
+            if name in self.rates:
+                # The solve's rates are the reservoir's divided by the Darcy constant.
+                rate = float(self.rates[name]) / grid.darcy
+                out.append(WellCondition(name, where, None, index, rate=rate))
+            else:
+                out.append(WellCondition(name, where, pressure, index))
         return out
 
     def mobility_values(self, points: Array) -> Array:
@@ -246,7 +263,12 @@ class DeckCase(Case):
         from ..reference import tpfa
 
         return tpfa(
-            self.grid(), wells=self.wells, pressures=self.well_pressures(), solver=solver, tol=tol
+            self.grid(),
+            wells=self.wells,
+            pressures=self.well_pressures(),
+            solver=solver,
+            tol=tol,
+            rates=dict(self.rates) or None,
         )
 
 

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..core.cells import CellFaces
 from ..core.cloud import ParticleCloud
 
 AXES = "xyz"
@@ -36,6 +37,10 @@ files: "z-" is the top)."""
 
 CELL = -1
 """The ``"face"`` field of a cell particle."""
+
+FACE_VOLUME = 1e-12
+"""The volume of a face particle of a cloud with cells (:meth:`CartesianGrid.cloud`), relative to
+its cell's: a face holds none, and a particle needs a positive one."""
 
 
 def _tuple_of_floats(value: ArrayLike, dim: int, name: str) -> tuple[float, ...]:
@@ -300,6 +305,7 @@ class CartesianGrid:
         jitter: float = 0.0,
         seed: int | None = 0,
         faces: str | Sequence[str] = "all",
+        cells: bool = False,
     ) -> ParticleCloud:
         """Particles at the cell centres and on the boundary faces of ``faces`` (theory §11).
 
@@ -313,6 +319,13 @@ class CartesianGrid:
         faces : "all", "none" or a sequence of side names (:data:`SIDES`)
             The sides that get face particles (those where boundary conditions are imposed:
             Dirichlet sides always; no-flow sides too for the schemes that need Neumann rows).
+        cells : bool
+            Carry the grid's cells (:class:`~anisph.core.cells.CellFaces`, :meth:`cell_faces`),
+            so that voronoi (which ``scheme="auto"`` then picks) takes the grid's faces: its
+            operator is then the grid's two-point flux approximation (:func:`anisph.reference.tpfa`)
+            whatever the jitter. Such a cloud has no ``scale`` (the faces fix the frame): a kernel
+            scheme on it sees the physical coordinates, and the volumes below; use
+            ``cells=False`` for the kernel schemes.
 
         Returns
         -------
@@ -322,19 +335,110 @@ class CartesianGrid:
             cloud's boundary, with outward normals. Fields: ``"cell"`` (0-based position of the
             particle's cell), ``"face"`` (:data:`CELL` = -1 for a cell particle, else the index of
             its side in :data:`SIDES`), ``"area"`` (the face area of a face particle, 0 for a
-            cell), ``"permeability"`` (the cell's tensor, (N, d, d)). ``scale`` is
-            ``cell_size`` and ``spacing`` the cell volume to the power 1/d: the reference cloud
-            has unit cells and unit spacing.
+            cell), ``"permeability"`` (the cell's tensor, (N, d, d)). ``spacing`` is the cell
+            volume to the power 1/d. Without ``cells``: ``scale`` is ``cell_size`` (the
+            reference cloud has unit cells and unit spacing) and the volumes are the Voronoi split
+            of the module docstring. With ``cells``: no scale, and the volumes are the grid's: V
+            for a cell particle, :data:`FACE_VOLUME` V for a face particle (a face holds no
+            volume; a particle needs a positive one), so that sum_I V_I g_I is the grid's source
+            and a no-flow face loses none of it.
         """
         rows = self.cloud_rows(jitter, seed, faces)
+        fields = {name: rows[name] for name in ("cell", "face", "area", "permeability")}
+        spacing = self.cell_volume ** (1.0 / self.dim)
+        if not cells:
+            return ParticleCloud(
+                rows["points"],
+                volumes=rows["volumes"],
+                boundary=rows["boundary"],
+                spacing=spacing,
+                normals=rows["normals"],
+                fields=fields,
+                scale=np.asarray(self.cell_size),
+            )
+        volumes = np.where(rows["face"] == CELL, 1.0, FACE_VOLUME) * self.cell_volume
         return ParticleCloud(
             rows["points"],
-            volumes=rows["volumes"],
+            volumes=volumes,
             boundary=rows["boundary"],
-            spacing=self.cell_volume ** (1.0 / self.dim),
+            spacing=spacing,
             normals=rows["normals"],
-            fields={name: rows[name] for name in ("cell", "face", "area", "permeability")},
-            scale=np.asarray(self.cell_size),
+            fields=fields,
+            cells=self.cell_faces(rows["cell"], rows["face"]),
+        )
+
+    def cell_faces(self, cell: ArrayLike, face: ArrayLike) -> CellFaces:
+        """The grid's faces between the particles of a cloud whose fields ``"cell"`` and
+        ``"face"`` are ``cell`` and ``face`` (:meth:`cloud`; each cell once with face
+        :data:`CELL`).
+
+        Interior faces between cells a (lower) and b (upper along axis e_a): area vector
+        A = (V / h_a) e_a, D_a = (h_a / 2) e_a from a's centre (not its particle: jitter leaves the
+        faces alone), D_b = -(h_a / 2) e_a, both halves along e_a, so that
+        T = 1 / (1 / T_a + 1 / T_b), T_a = k_a A / (h_a / 2), the TPFA transmissibility of
+        :func:`anisph.reference.tpfa`. A face particle f of side n (outward unit normal) joins its
+        cell c with A = (V / h_a) n, D_c = (h_a / 2) n, D_f = 0: T = T_c, the half-cell
+        transmissibility of a Dirichlet face. Multipliers 1.
+
+        Raises
+        ------
+        ValueError
+            ``cell`` and ``face`` differ in length, a cell position or a side is out of range, or
+            the cell particles are not each of the grid's cells once.
+        """
+        cell = np.asarray(cell, dtype=np.int64).reshape(-1)
+        face = np.asarray(face, dtype=np.int64).reshape(-1)
+        if cell.shape != face.shape:
+            raise ValueError(
+                f"cell and face must have the same length, got {cell.shape[0]} and {face.shape[0]}"
+            )
+        d = self.dim
+        if cell.size and not 0 <= cell.min() <= cell.max() < self.n_cells:
+            raise ValueError(f"cell: cell positions must lie in 0..{self.n_cells - 1}")
+        if not np.isin(face, np.arange(-1, 2 * d)).all():
+            raise ValueError(f"face: entries must be {CELL} (a cell) or a side in 0..{2 * d - 1}")
+        is_cell = face == CELL
+        particle = np.full(self.n_cells, -1, dtype=np.int64)
+        particle[cell[is_cell]] = np.flatnonzero(is_cell)
+        if is_cell.sum() != self.n_cells or (particle < 0).any():
+            raise ValueError(
+                f"cell: the cell particles must be each of the {self.n_cells} cells once"
+            )
+        h = np.asarray(self.cell_size)
+        eye = np.eye(d)
+        idx = self.cell_indices()
+        a_list, b_list, area, da, db, axes = [], [], [], [], [], []
+        stride = 1
+        for axis in range(d):
+            lower = np.flatnonzero(idx[:, axis] < self.shape[axis] - 1)
+            m = lower.size
+            e = np.broadcast_to(eye[axis], (m, d))
+            a_list.append(particle[lower])
+            b_list.append(particle[lower + stride])
+            area.append(e * (self.cell_volume / h[axis]))
+            da.append(e * (h[axis] / 2))
+            db.append(e * (-h[axis] / 2))
+            axes.append(e)
+            stride *= self.shape[axis]
+        on_face = np.flatnonzero(~is_cell)
+        axis, high = np.divmod(face[on_face], 2)
+        normal = eye[axis] * np.where(high == 1, 1.0, -1.0)[:, None]
+        a_list.append(particle[cell[on_face]])
+        b_list.append(on_face)
+        area.append(normal * (self.cell_volume / h[axis])[:, None])
+        da.append(normal * (h[axis] / 2)[:, None])
+        db.append(np.zeros((on_face.size, d)))
+        axes.append(eye[axis])
+        axis_a = np.concatenate(axes)
+        return CellFaces(
+            np.concatenate(a_list),
+            np.concatenate(b_list),
+            np.concatenate(area),
+            np.concatenate(da),
+            np.concatenate(db),
+            1.0,
+            axis_a=axis_a,
+            axis_b=axis_a,
         )
 
     def cloud_rows(

@@ -262,6 +262,11 @@ class DistributedProblem:
         and of the problem's values (:func:`block`)."""
         if not isinstance(problem, Problem):
             raise TypeError(f"problem must be a Problem, got {type(problem).__name__}")
+        if problem.wells.rate_controlled:
+            raise ValueError(
+                "rate-controlled wells are solved by the serial backend only (anisph.solve): "
+                "give the distributed solve their bottom-hole pressures"
+            )
         part = Part.of_cloud(problem.cloud, comm)
         start, stop = block(problem.cloud.n, comm)
         rows = slice(start, stop)

@@ -36,6 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..io.cornerpoint.grid import CornerPointGrid, Well
 from ..io.cornerpoint.transmissibility import transmissibilities
 from ..io.cornerpoint.wells import peaceman_index
+from ..system.wells import superpose_rates
 from .two_point import _SOLVERS, _check_tol, _solve
 
 __all__ = ["WELL_MODES", "CellTPFASolution", "tpfa_cells"]
@@ -189,6 +190,24 @@ def _pressures(
     return out
 
 
+def _rates(modes: Mapping[str, str], rates: Mapping[str, float] | None) -> dict[str, float]:
+    if rates is None:
+        return {}
+    if not isinstance(rates, Mapping):
+        raise TypeError(f"rates must be a mapping well name -> rate, got {type(rates).__name__}")
+    out = {}
+    for name, q in rates.items():
+        if name not in modes or modes[name] != "peaceman":
+            raise ValueError(
+                f"rates: {name!r} is not a Peaceman well in use (rate control needs its well index)"
+            )
+        q = float(q)
+        if not np.isfinite(q):
+            raise ValueError(f"rates: the rate of {name!r} must be finite, got {q!r}")
+        out[str(name)] = q
+    return out
+
+
 def _well_cells(grid: CornerPointGrid, well: Well) -> NDArray[np.int64]:
     cells = np.asarray(well.cells)
     n = grid.n_active
@@ -246,6 +265,7 @@ def tpfa_cells(
     tol: float = 1e-10,
     solver: str = "auto",
     darcy: bool = True,
+    rates: Mapping[str, float] | None = None,
 ) -> CellTPFASolution:
     """Solve -div(K grad p) = g on the active cells of ``grid`` by TPFA, closed by its wells.
 
@@ -269,6 +289,11 @@ def tpfa_cells(
     darcy : bool
         Transmissibilities and well indices times ``grid.darcy`` (rates in rb/day per cP in
         FIELD); False: in mD times length.
+    rates : mapping well name -> float, optional
+        Peaceman wells under rate control: the rate into the reservoir (the units of the
+        result's rates), the bottom-hole pressure solved for
+        (:func:`anisph.system.wells.superpose_rates`: one more solve per such well) and
+        reported in ``well_pressures``.
 
     Returns
     -------
@@ -308,6 +333,10 @@ def tpfa_cells(
             "on every face the pressure is defined only up to a constant"
         )
     p_well = _pressures(grid, modes, pressures)
+    controlled = _rates(modes, rates)
+    for name in controlled:
+        # Assembled at p_bh = 0; the pressure comes from the rate below.
+        p_well[name] = 0.0
     n = grid.n_active
     g = _source(grid, source)
 
@@ -353,6 +382,23 @@ def tpfa_cells(
         A = sp.csr_matrix(rows[:, fidx])
         b = rhs[fidx] - rows[:, widx] @ pressure[widx]
         x, info = _solve(A, np.asarray(b), solver, tol)
+        if controlled:
+            position = np.full(n, -1, dtype=np.int64)
+            position[fidx] = np.arange(fidx.size)
+            units, connections = [], []
+            for name in controlled:
+                cells, wi = cells_of[name], index[name]
+                units.append(np.bincount(cells, wi, minlength=n)[fidx])
+                connections.append((position[cells], wi))
+
+            def again(rhs: NDArray[np.float64]) -> NDArray[np.float64]:
+                return _solve(A, rhs, solver, tol)[0]
+
+            x, beta = superpose_rates(x, again, units, connections, list(controlled.values()))
+            for name, v in zip(controlled, beta, strict=True):
+                p_well[name] = float(v)
+                rhs += np.bincount(cells_of[name], index[name] * v, minlength=n)
+            info["solves"] = 1 + len(controlled)
         pressure[fidx] = x
     else:
         info = {"solver": "none", "iterations": 0, "residual": 0.0}

@@ -51,6 +51,7 @@ from .options import Discretisation, SolverOptions, merged
 from .problem import Problem
 from .solution import Solution
 from .solvers import DIRECT_MAX_NNZ, solve_linear
+from .wells import superpose_rates
 
 ORDER_CHECK_MIN = 50_000
 """From this many particles solve() warns when the cloud is not in spatial order (neighbours more
@@ -329,6 +330,8 @@ def solve(
                 monitor=monitor,
                 row_scale=built.row_scale,
             )
+        if problem.well_index is not None and problem.wells.rate_controlled:
+            p, b, lin = _rate_wells(problem, A, b, p, lin, volumes, opts, built, monitor)
     # Identity rows: an iterative solve meets them only to its tolerance; the data are known
     # exactly.
     p[problem.dirichlet_mask] = problem.dirichlet_values
@@ -352,6 +355,13 @@ def solve(
         # A scheme without rows at its boundary particles (mfdm) has no reactions there.
         Lp[held[np.diff(built.boundary_rows.indptr) == 0]] = np.nan
     if problem.well_index is not None:
+        info["well_pressures"] = lin.get("well_pressures") or dict(
+            (name, v)
+            for name, v, wi in zip(
+                problem.wells.names, problem.wells.pressure, problem.wells.index, strict=True
+            )
+            if wi is not None
+        )
         # The outflow is the scheme's own balance: a Peaceman well's production at its particles.
         Lp += np.where(problem.unknown_mask, problem.well_index * p / volumes, 0.0)
     outflow = volumes * (problem.source_values + Lp)
@@ -481,3 +491,65 @@ def _solve_pure_neumann(
             f"{imbalance:.3g} of the data's size (neumann_tol = {opts.neumann_tol:g})"
         )
     return p, lin
+
+
+def _rate_wells(
+    problem: Problem,
+    A: Any,
+    b: NDArray[np.float64],
+    p0: NDArray[np.float64],
+    lin: dict[str, Any],
+    volumes: NDArray[np.float64],
+    opts: SolverOptions,
+    built: Any,
+    monitor: Any,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], dict[str, Any]]:
+    """The solve with the rate-controlled wells' bottom-hole pressures as unknowns: one more
+    solve of A per such well (:func:`anisph.system.wells.superpose_rates`); the right-hand side
+    and the solver's report with them, ``lin["well_pressures"]`` every Peaceman well's."""
+    wells = problem.wells
+    rate_wells = wells.rate_controlled
+    units, connections, targets = [], [], []
+    for k in rate_wells:
+        part, wi = wells.particles[k], wells.index[k]
+        assert wi is not None
+        unit = np.zeros(problem.cloud.n)
+        np.add.at(unit, part, wi / volumes[part])
+        unit[~problem.unknown_mask] = 0.0
+        units.append(unit)
+        connections.append((part, wi))
+        targets.append(float(wells.rate[k]))  # type: ignore[arg-type]
+    iterations = [lin["iterations"]]
+
+    def solve(rhs: NDArray[np.float64]) -> NDArray[np.float64]:
+        x, more = solve_linear(
+            A,
+            rhs,
+            solver=opts.solver,
+            tol=opts.tol,
+            maxiter=opts.maxiter,
+            krylov=opts.krylov,
+            preconditioner=built.preconditioner,
+            filtered=built.preconditioner is not None,
+            monitor=monitor,
+            row_scale=built.row_scale,
+        )
+        iterations.append(more["iterations"])
+        return x
+
+    p, beta = superpose_rates(p0, solve, units, connections, targets)
+    b = b + sum((v * u for v, u in zip(beta, units, strict=True)), np.zeros_like(b))
+    pressures = {
+        name: v
+        for name, v, wi in zip(wells.names, wells.pressure, wells.index, strict=True)
+        if wi is not None
+    }
+    pressures.update({wells.names[k]: float(v) for k, v in zip(rate_wells, beta, strict=True)})
+    lin = {
+        **lin,
+        "iterations": int(sum(iterations)),
+        "solves": len(iterations),
+        "residual": float(np.linalg.norm(b - A @ p) / max(np.linalg.norm(b), 1e-300)),
+        "well_pressures": pressures,
+    }
+    return p, b, lin

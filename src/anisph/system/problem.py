@@ -201,12 +201,15 @@ class Problem:
         # Rates scale by det S (Q = det S Q'): so do the well indices. The fixed wells' particles
         # are among the Dirichlet particles already.
         wells = [
-            WellCondition(name, p, v, wi / det)
-            for name, p, v, wi in zip(
+            WellCondition(
+                name, p, None if q is not None else v, wi / det, None if q is None else q / det
+            )
+            for name, p, v, wi, q in zip(
                 self.wells.names,
                 self.wells.particles,
                 self.wells.pressure,
                 self.wells.index,
+                self.wells.rate,
                 strict=True,
             )
             if wi is not None

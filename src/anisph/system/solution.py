@@ -107,15 +107,30 @@ class Solution:
         wells = getattr(self.problem, "wells", None)
         if wells is None or not wells.names:
             return {}
+        solved = self.well_pressures
         rates: dict[str, float] = {}
-        for name, p, v, wi in zip(
-            wells.names, wells.particles, wells.pressure, wells.index, strict=True
-        ):
+        for name, p, wi in zip(wells.names, wells.particles, wells.index, strict=True):
             if wi is None:
                 rates[name] = -self.boundary_flux(p)
             else:
-                rates[name] = float(np.sum(wi * (v - self.pressure[p])))
+                rates[name] = float(np.sum(wi * (solved[name] - self.pressure[p])))
         return rates
+
+    @property
+    def well_pressures(self) -> dict[str, float]:
+        """Each Peaceman well's bottom-hole pressure, {name: p_bh}: the one given, or the one
+        solved for with its rate (:mod:`anisph.system.wells`)."""
+        wells = getattr(self.problem, "wells", None)
+        given = (
+            {}
+            if wells is None
+            else {
+                name: v
+                for name, v, wi in zip(wells.names, wells.pressure, wells.index, strict=True)
+                if wi is not None
+            }
+        )
+        return {**given, **self.info.get("well_pressures", {})}
 
     @property
     def cloud(self) -> Any:
