@@ -1,10 +1,16 @@
 """``python -m benchmarks``: the benchmark suite (:mod:`benchmarks.run`); ``python -m benchmarks
-geology ...``: the SPE10 benchmark (:mod:`benchmarks.bench_geology`)."""
+geology ...``: the SPE10 benchmark (:mod:`benchmarks.bench_geology`); ``python -m benchmarks fields
+...``: the field models (:mod:`benchmarks.bench_fields`)."""
 
 import sys
 
 if sys.argv[1:2] == ["geology"]:
     from benchmarks.bench_geology import main
+
+    raise SystemExit(main(sys.argv[2:]))
+
+if sys.argv[1:2] == ["fields"]:
+    from benchmarks.bench_fields import main
 
     raise SystemExit(main(sys.argv[2:]))
 

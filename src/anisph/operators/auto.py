@@ -139,6 +139,9 @@ def choose(cloud: ParticleCloud, mobility: Any) -> tuple[str, str]:
     -------
     (scheme, reason)
     """
+    if cloud.cells is not None:
+        # The grid's cells decide alone (theory §13): none of the medium's measures is needed.
+        return decide(Medium(cloud.dim, True, False, 0.0, 1.0, 0.0, cells=True))
     return decide(Medium.of(cloud, mobility))
 
 

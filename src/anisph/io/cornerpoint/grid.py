@@ -183,9 +183,14 @@ class CornerPointGrid:
         """Orthonormal frames of the cells, (n, 3, 3), columns the directions of I, J, K: the
         orthogonal matrix nearest to the cell's axes (the polar factor R = U V^T of the axes'
         matrix X = U S V^T), which treats the three axes alike."""
-        x = np.swapaxes(self.axes, 1, 2)
-        u, _, vt = np.linalg.svd(x)
-        return u @ vt
+        cached = self.__dict__.get("_frames")
+        if cached is None:
+            u, _, vt = np.linalg.svd(np.swapaxes(self.axes, 1, 2))
+            cached = u @ vt
+            cached.flags.writeable = False
+            # A batched SVD per cell: computed once (the cloud's tensors and faces both need it).
+            object.__setattr__(self, "_frames", cached)
+        return cached
 
     def tensors(self) -> NDArray[np.float64]:
         """The cells' permeability tensors, (n, 3, 3): K = R diag(NTG PERMX, NTG PERMY, PERMZ)
