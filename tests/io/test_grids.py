@@ -5,7 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from anisph.io.grids import CELL, SIDES, CartesianGrid
+from anisph import solve
+from anisph.core.tensors import TensorField
+from anisph.io.grids import (
+    CELL,
+    FACE_VOLUME,
+    SIDES,
+    CartesianGrid,
+    side_conditions,
+    side_mask,
+)
+from anisph.reference import tpfa
+from anisph.system.problem import Problem
 
 
 def _grid(shape=(4, 3, 2), size=None, seed=0):
@@ -170,3 +181,182 @@ def test_cloud_rows_refuses_a_bad_range():
     grid, _ = _grid()
     with pytest.raises(ValueError, match="start and stop"):
         grid.cloud_rows(start=3, stop=2)
+
+
+# -- clouds that carry the grid's cells -----------------------------------------------------------
+
+
+def _lognormal_grid(shape, size, seed=4):
+    n = int(np.prod(shape))
+    k = np.exp(np.random.default_rng(seed).normal(0.0, 1.5, size=(n, len(shape))))
+    return CartesianGrid(shape, size, k)
+
+
+def _drop_problem(cloud, source=0.0):
+    """p = 1 on x-, 0 on x+, no flow through the other face particles."""
+    return Problem(
+        cloud,
+        mobility=TensorField.per_particle(cloud.fields["permeability"]),
+        source=source,
+        **side_conditions(cloud, {"x-": 1.0, "x+": 0.0}),
+    )
+
+
+def _by_cell(grid, cloud, values, side=None):
+    """Per-particle ``values`` of the cell particles (side None) or of the face particles of
+    ``side``, indexed by their cell's position in the grid's order (NaN elsewhere)."""
+    face = cloud.fields["face"]
+    on = face == (CELL if side is None else SIDES.index(side))
+    out = np.full(grid.n_cells, np.nan)
+    out[cloud.fields["cell"][on]] = values[on]
+    return out
+
+
+def test_cell_faces_of_two_cells_are_the_hand_computed_transmissibilities():
+    # Two 4 x 2 cells along x (V = 8), kx = 3 and 6, ky = 1 and 5. x faces: A = V / h_x = 2,
+    # h_x / 2 = 2, halves k A / (h_x / 2) = kx = 3 and 6, the interior face
+    # T = 1 / (1/3 + 1/6) = 2, the x- and x+ face particles their cell's half, 3 and 6. y faces:
+    # A = 4, h_y / 2 = 1, halves 4 ky = 4 and 20 (one y- and one y+ face particle per cell).
+    grid = CartesianGrid((2, 1), (4.0, 2.0), np.array([[3.0, 1.0], [6.0, 5.0]]))
+    cloud = grid.cloud(cells=True)
+    faces = cloud.cells
+    assert cloud.scale is None and faces.n == 1 + 2 + 4
+    t = faces.transmissibilities(cloud.fields["permeability"])
+    face, cell = cloud.fields["face"], cloud.fields["cell"]
+    assert (face[faces.a] == CELL).all()
+    got = {
+        ("interior" if face[b] == CELL else SIDES[face[b]], int(cell[a])): float(tk)
+        for a, b, tk in zip(faces.a, faces.b, t, strict=True)
+    }
+    expected = {
+        ("interior", 0): 2.0,
+        ("x-", 0): 3.0,
+        ("x+", 1): 6.0,
+        ("y-", 0): 4.0,
+        ("y+", 0): 4.0,
+        ("y-", 1): 20.0,
+        ("y+", 1): 20.0,
+    }
+    assert got.keys() == expected.keys()
+    for key, value in expected.items():
+        assert got[key] == pytest.approx(value, rel=1e-14), key
+    # Outward area vectors of the face particles, D from the cell's centre to the face.
+    x_minus = face[faces.b] == SIDES.index("x-")
+    np.testing.assert_array_equal(faces.area[x_minus], [[-2.0, 0.0]])
+    np.testing.assert_array_equal(faces.da[x_minus], [[-2.0, 0.0]])
+    np.testing.assert_array_equal(faces.db[x_minus], [[0.0, 0.0]])
+
+
+def test_cloud_with_cells_has_the_grid_volumes_and_faces():
+    grid, _ = _grid()
+    cloud = grid.cloud(cells=True)
+    plain = grid.cloud()
+    cells = cloud.fields["face"] == CELL
+    np.testing.assert_array_equal(cloud.points, plain.points)
+    np.testing.assert_array_equal(cloud.boundary, plain.boundary)
+    assert cloud.scale is None and cloud.spacing == plain.spacing
+    np.testing.assert_allclose(cloud.volumes[cells], 400.0, rtol=1e-15)
+    np.testing.assert_allclose(cloud.volumes[~cells], 400.0 * FACE_VOLUME, rtol=1e-15)
+    # 4 x 3 x 2 cells: interior faces 3*3*2 + 4*2*2 + 4*3*1 = 46, plus one per face particle.
+    assert cloud.cells.n == 46 + (~cells).sum()
+    # Without cells the cloud is the one it was (its volumes split the box, its scale the cells).
+    assert plain.cells is None and np.array_equal(plain.scale, grid.cell_size)
+    assert plain.volumes.sum() == pytest.approx(np.prod(grid.extent), rel=1e-12)
+    again = grid.cloud(cells=False)
+    np.testing.assert_array_equal(again.volumes, plain.volumes)
+    np.testing.assert_array_equal(again.points, plain.points)
+
+
+@pytest.mark.parametrize(
+    "shape, size", [((9, 7), (20.0, 10.0)), ((6, 5, 4), (20.0, 10.0, 2.0))], ids=["2d", "3d"]
+)
+def test_voronoi_on_the_cells_is_the_tpfa_of_the_grid(shape, size):
+    grid = _lognormal_grid(shape, size)
+    ref = tpfa(grid, dirichlet={"x-": 1.0, "x+": 0.0})
+    cloud = grid.cloud(cells=True)
+    solution = solve(_drop_problem(cloud), scheme="voronoi")
+    np.testing.assert_allclose(_by_cell(grid, cloud, solution.pressure), ref.pressure, atol=1e-10)
+    # Outward fluxes through each face (Solution.outflow, TPFASolution.boundary_face_flux), both
+    # positive out of the domain: the inflow side x- is negative.
+    for side in ("x-", "x+"):
+        got = _by_cell(grid, cloud, solution.outflow, side)
+        layer = ref.boundary_face_flux(side).ravel(order="F")
+        np.testing.assert_allclose(got[~np.isnan(got)], layer, rtol=1e-10, atol=1e-13)
+        total = solution.boundary_flux(side_mask(cloud, side))
+        assert total == pytest.approx(ref.boundary_flux(side), rel=1e-10)
+    assert ref.boundary_flux("x-") < 0
+    # The no-flow face particles pass nothing and take their cell's pressure.
+    no_flow = cloud.boundary & ~side_mask(cloud, "x-") & ~side_mask(cloud, "x+")
+    scale = abs(ref.boundary_flux("x-"))
+    assert np.abs(solution.outflow[no_flow]).max() <= 1e-12 * scale
+    cell_of = np.flatnonzero(cloud.fields["face"] == CELL)[cloud.fields["cell"][no_flow]]
+    np.testing.assert_allclose(
+        solution.pressure[no_flow], solution.pressure[cell_of], rtol=0, atol=1e-12
+    )
+
+
+def test_auto_picks_voronoi_and_jitter_leaves_the_cell_pressures():
+    grid = _lognormal_grid((8, 6), (20.0, 10.0), seed=9)
+    ref = tpfa(grid, dirichlet={"x-": 1.0, "x+": 0.0})
+    still = solve(_drop_problem(grid.cloud(cells=True)))
+    assert still.scheme == "voronoi"
+    cloud = grid.cloud(jitter=0.4, seed=2, cells=True)
+    moved = cloud.points[cloud.fields["face"] == CELL] - grid.centres()
+    assert np.abs(moved / np.asarray(grid.cell_size)).max() > 0.3
+    jittered = solve(_drop_problem(cloud))
+    assert jittered.scheme == "voronoi"
+    p = _by_cell(grid, cloud, jittered.pressure)
+    np.testing.assert_allclose(p, ref.pressure, atol=1e-10)
+    np.testing.assert_allclose(p, _by_cell(grid, cloud, still.pressure), atol=1e-13)
+
+
+def test_no_flow_needs_no_face_particles_on_the_cells():
+    # A side without face particles is a side without faces: no flow, as its Neumann rows say.
+    grid = _lognormal_grid((5, 4, 3), (20.0, 10.0, 2.0), seed=1)
+    every = grid.cloud(cells=True)
+    dirichlet_only = grid.cloud(cells=True, faces=("x-", "x+"))
+    a = solve(_drop_problem(every), scheme="voronoi")
+    b = solve(_drop_problem(dirichlet_only), scheme="voronoi")
+    np.testing.assert_allclose(
+        _by_cell(grid, every, a.pressure), _by_cell(grid, dirichlet_only, b.pressure), atol=1e-12
+    )
+
+
+def test_voronoi_on_the_cells_keeps_a_source_and_reads_a_full_tensor_along_the_axes():
+    # TPFA with a source: cell balance sum of outward fluxes = g V, so the cells must carry V
+    # (not the Voronoi split) for the cell pressures to agree; TPFA reads only e_a.K e_a of a
+    # full tensor, and so do the cells' halves (axis e_a).
+    shape, size = (7, 5), (20.0, 10.0)
+    n = 35
+    rng = np.random.default_rng(3)
+    k = np.exp(rng.normal(0.0, 1.0, size=(n, 2)))
+    off = 0.5 * np.sqrt(k[:, 0] * k[:, 1]) * rng.uniform(-1.0, 1.0, size=n)
+    tensors = np.stack([np.stack([k[:, 0], off], 1), np.stack([off, k[:, 1]], 1)], 1)
+    grid = CartesianGrid(shape, size, tensors)
+    g = rng.uniform(0.0, 1e-3, size=n)
+    ref = tpfa(grid, dirichlet={"x-": 1.0, "x+": 0.0}, source=g)
+    cloud = grid.cloud(cells=True)
+    solution = solve(_drop_problem(cloud, source=g[cloud.fields["cell"]]), scheme="voronoi")
+    np.testing.assert_allclose(_by_cell(grid, cloud, solution.pressure), ref.pressure, atol=1e-10)
+    # The whole source leaves through x- and x+: sum g V (face particles hold FACE_VOLUME V).
+    out = sum(solution.boundary_flux(side_mask(cloud, s)) for s in ("x-", "x+"))
+    assert out == pytest.approx(float(g.sum()) * grid.cell_volume, rel=1e-9)
+    for side in ("x-", "x+"):
+        assert solution.boundary_flux(side_mask(cloud, side)) == pytest.approx(
+            ref.boundary_flux(side), rel=1e-9
+        )
+
+
+@pytest.mark.parametrize(
+    "cell, face, message",
+    [
+        ([0, 1], [CELL], "same length"),
+        ([0, 7], [CELL, CELL], r"must lie in 0\.\.1"),
+        ([0, 1, 0], [CELL, CELL, 4], "a side in 0..3"),
+        ([0, 0], [CELL, CELL], "each of the 2 cells once"),
+    ],
+)
+def test_cell_faces_refuses_bad_particles(cell, face, message):
+    grid = CartesianGrid((2, 1), (1.0, 1.0), np.ones(2))
+    with pytest.raises(ValueError, match=message):
+        grid.cell_faces(cell, face)

@@ -14,7 +14,9 @@ mid-line to its cell's centre, h_n the cell size across the face, shared half an
 strips of a corner cell overlap, in thirds where three do; its cell keeps the rest); the cell's
 permeability on each particle (field ``"permeability"``, (N, d, d)); and ``scale = cell_size``, so
 that the kernels see unit cells whatever the aspect ratio (an isotropic kernel on 20 x 10 x 2 ft
-cells would otherwise reach no neighbour along x).
+cells would otherwise reach no neighbour along x). With ``cells=True`` the cloud carries the grid's
+faces instead (:meth:`CartesianGrid.cell_faces`, theory §13): voronoi is then the grid's two-point
+flux approximation.
 """
 
 from __future__ import annotations

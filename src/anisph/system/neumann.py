@@ -302,7 +302,8 @@ def conservative_rows(
     prescribed one, Q_N = V_N (L_h p)_N = A_N q_N (theory §11; the source of a Neumann particle is
     not used, as in every Neumann row). With a conservative scheme (brookshaw) the Neumann
     particles then pass exactly A_N q_N, and a no-flow side passes nothing. A_N is the cloud
-    field ``"area"`` (grid and FVCA5 mesh clouds carry it); it is needed only where q_N != 0.
+    field ``"area"`` (grid and FVCA5 mesh clouds carry it); it is needed only where q_N != 0
+    (without it, rows of q_N = 0 stay L_N: the same balance, unscaled).
     ``volumes``: the V the scheme divided its rows by, when not the cloud's (voronoi: its cells);
     ``areas``: the boundary areas the scheme knows (voronoi: its cells' parts of the box), used
     when the cloud has no field ``"area"``.
@@ -310,8 +311,12 @@ def conservative_rows(
     rows = np.flatnonzero(problem.neumann_mask)
     q = problem.neumann_values
     weight = np.ones(len(rows))
-    if np.any(q != 0):
-        area = problem.cloud.fields.get("area", areas)
+    area = problem.cloud.fields.get("area", areas)
+    known = area is not None and bool((np.asarray(area, dtype=np.float64)[rows] > 0).all())
+    if np.any(q != 0) or known:
+        # Where the areas are known the rows are balances in flux units even for q_N = 0: a
+        # face particle of almost no volume (a grid's cells) would otherwise give rows 1 / V_N
+        # times the others, and the solver's residual would measure them alone.
         if area is None:
             raise ValueError(
                 "neumann_rows='conservative' with nonzero Neumann data needs the boundary area of "
