@@ -3,6 +3,7 @@ fixed-pressure and Peaceman wells, and the shipped SPE9 deck."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -82,4 +83,28 @@ def test_deck_case_file_equals_serial():
     if comm.Get_rank() == 0:
         scale = np.abs(serial.pressure).max()
         assert np.abs(gathered["pressure"] - serial.pressure).max() < 1e-8 * scale
+    comm.Free()
+
+
+def test_the_command_line_reports_a_decks_well_rates_and_units(tmp_path):
+    """``anisph solve examples/spe9_deck.toml --backend petsc``: the summary's units and well
+    rates are the serial backend's."""
+    from anisph.cli import main
+
+    from .test_solution import shared_folder
+
+    comm = split(WORLD)
+    folder = shared_folder(comm, tmp_path)
+    case = Path(__file__).resolve().parents[2] / "examples" / "spe9_deck.toml"
+    if comm.Get_rank() == 0:
+        assert main(["solve", str(case), "-o", str(folder / "serial"), "-q"]) == 0
+    comm.Barrier()
+    assert main(["solve", str(case), "-o", str(folder / "petsc"), "-q", "--backend", "petsc"]) == 0
+    if comm.Get_rank() == 0:
+        ours = json.loads((folder / "petsc" / "summary.json").read_text())
+        theirs = json.loads((folder / "serial" / "summary.json").read_text())
+        assert ours["units"] == theirs["units"]
+        assert set(ours["well_rates"]) == set(theirs["well_rates"])
+        for name, rate in theirs["well_rates"].items():
+            assert ours["well_rates"][name] == pytest.approx(rate, rel=1e-7, abs=1e-9)
     comm.Free()

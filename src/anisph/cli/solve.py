@@ -382,6 +382,34 @@ def _parallel_summary(
             }
         except ValueError:
             out["side_fluxes"] = None
+    out.update(_parallel_well_summary(solution, case))
+    return out
+
+
+def _parallel_well_summary(solution: Any, case: Any) -> dict[str, Any]:
+    """The units and the wells' rates of a distributed solve of a deck case (collective): from
+    the gathered pressure and outflow, as :attr:`anisph.Solution.well_rates` computes them."""
+    grid, wells = case.grid, case.wells
+    out: dict[str, Any] = {}
+    if grid is not None:
+        out["units"] = deck_units(grid)
+    if wells is None or not wells.names:
+        return out
+    gathered = solution.gather()
+    rates = None
+    if gathered is not None:
+        rates = {}
+        for name, particles, p_bh, wi in zip(
+            wells.names, wells.particles, wells.pressure, wells.index, strict=True
+        ):
+            if wi is None:
+                rates[name] = -float(gathered["outflow"][particles].sum())
+            else:
+                rates[name] = float(np.sum(wi * (p_bh - gathered["pressure"][particles])))
+    rates = solution.comm.bcast(rates, root=0)
+    out["well_rates_solve"] = rates
+    if grid is not None:
+        out["well_rates"] = {name: rate * grid.darcy for name, rate in rates.items()}
     return out
 
 

@@ -40,9 +40,11 @@ from ..cases.casefile.schema import (
 )
 from ..cases.casefile.values import data_value, expression, top_case
 from ..core.cloud import ParticleCloud
+from ..io.cornerpoint.grid import CornerPointGrid
 from ..io.fvca5 import BOUNDARY_VOLUMES, read_fvca5
 from ..io.grids import side_mask
 from ..system.options import Discretisation, SolverOptions
+from ..system.wells import Wells
 from ._mpi import mpi
 from .inputs import grid_part, jitter_part, lattice_part, read_part, smooth_map_part
 from .problem import DistributedProblem, OnCloud, Part
@@ -62,6 +64,10 @@ class DistributedCase:
     solver_options: SolverOptions
     cloud_source: str = ""
     dirichlet_sides: tuple[str, ...] = ()
+    wells: Wells | None = None
+    """The whole problem's wells (a deck case's), for their rates in the summary."""
+    grid: CornerPointGrid | None = None
+    """A deck case's grid (its units and Darcy constant)."""
 
 
 def load_case(path: str | os.PathLike[str], comm: Any) -> DistributedCase:
@@ -89,6 +95,8 @@ def load_case(path: str | os.PathLike[str], comm: Any) -> DistributedCase:
             discretisation=whole.discretisation,
             solver_options=whole.solver_options,
             cloud_source=whole.cloud_source,
+            wells=whole.problem.wells,
+            grid=whole.grid if isinstance(whole.grid, CornerPointGrid) else None,
         )
     if cloud_table is None:
         raise r.error("", "the [cloud] table is required")
