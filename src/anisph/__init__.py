@@ -24,6 +24,7 @@ from .core.exceptions import AnisphWarning, SolverError
 from .core.sph import Geometry
 from .core.tensors import TensorField
 from .io.fvca5 import read_fvca5
+from .io.cornerpoint import CornerPointGrid
 from .io.grids import CartesianGrid
 from .io.points import read_cloud, write
 from .io.reservoir import read_grid
@@ -32,6 +33,7 @@ from .system.driver import solve
 from .system.options import Discretisation, SolverOptions
 from .system.problem import Problem
 from .system.solution import Solution
+from .system.wells import WellCondition
 
 try:
     __version__ = version("anisph")
@@ -49,6 +51,7 @@ __all__ = [
     "SCHEMES",
     "AnisphWarning",
     "CartesianGrid",
+    "CornerPointGrid",
     "Discretisation",
     "Geometry",
     "ParticleCloud",
@@ -57,6 +60,7 @@ __all__ = [
     "SolverError",
     "SolverOptions",
     "TensorField",
+    "WellCondition",
     "__version__",
     "assemble",
     "cases",
