@@ -23,8 +23,8 @@ from .core.cloud import ParticleCloud, jitter, lattice, shepard_volumes, smooth_
 from .core.exceptions import AnisphWarning, SolverError
 from .core.sph import Geometry
 from .core.tensors import TensorField
-from .io.fvca5 import read_fvca5
 from .io.cornerpoint import CornerPointGrid
+from .io.fvca5 import read_fvca5
 from .io.grids import CartesianGrid
 from .io.points import read_cloud, write
 from .io.reservoir import read_grid
