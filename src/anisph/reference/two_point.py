@@ -30,14 +30,13 @@ from numpy.typing import ArrayLike, NDArray
 from ..core.exceptions import SolverError
 from ..io.cornerpoint.grid import CornerPointGrid
 from ..io.grids import SIDES, CartesianGrid
+from ..system.solvers import DIRECT_MAX_NNZ
 
 if TYPE_CHECKING:
     from .cells import CellTPFASolution
 
-__all__ = ["AMG_THRESHOLD", "TPFASolution", "effective_permeability", "tpfa"]
+__all__ = ["TPFASolution", "effective_permeability", "tpfa"]
 
-AMG_THRESHOLD = 200_000
-"""``solver="auto"`` uses the direct solver below this number of unknowns, AMG-CG above."""
 
 _SOLVERS = ("auto", "direct", "amg")
 _DIRECT_RESIDUAL = 1e-8
@@ -267,7 +266,9 @@ def _solve(
     A: sp.csr_matrix, b: NDArray[np.float64], solver: str, tol: float
 ) -> tuple[NDArray[np.float64], dict[str, Any]]:
     n = A.shape[0]
-    method = solver if solver != "auto" else ("direct" if n < AMG_THRESHOLD else "amg")
+    # The rule of anisph.solve (by nonzeros, not unknowns): SuperLU's fill-in on a 3D grid of
+    # 1.4e5 cells took 348 s where AMG-CG takes 12 s.
+    method = solver if solver != "auto" else ("direct" if A.nnz <= DIRECT_MAX_NNZ else "amg")
     normb = float(np.linalg.norm(b))
     if normb == 0.0:
         return np.zeros(n), {"solver": method, "iterations": 0, "residual": 0.0}
@@ -333,7 +334,9 @@ def tpfa(
         max(1e-8, 10 tol)).
     solver : "auto", "direct" or "amg"
         "direct": sparse LU (scipy spsolve); "amg": pyamg smoothed aggregation (symmetric) as
-        preconditioner of CG; "auto": direct below :data:`AMG_THRESHOLD` unknowns, AMG above.
+        preconditioner of CG; "auto": direct while the matrix has at most
+        :data:`~anisph.system.solvers.DIRECT_MAX_NNZ` nonzeros (the rule of
+        :func:`anisph.solve`), AMG above.
 
     Returns
     -------
