@@ -163,10 +163,13 @@ def _well_summary(solution: Solution, case: Any) -> dict[str, Any]:
     if isinstance(grid, CornerPointGrid):
         out["units"] = deck_units(grid)
     else:
-        dim = solution.cloud.dim
+        rate = {
+            1: "mobility x pressure / length (per unit cross-section)",
+            2: "mobility x pressure (per unit thickness)",
+            3: "mobility x pressure x length",
+        }
         out["units"] = {
-            "rate": "mobility x pressure x length"
-            + ("" if dim == 3 else f"^{dim - 2} (per unit thickness)" if dim == 2 else "^-1"),
+            "rate": rate[solution.cloud.dim],
             "note": "the case's own units: no unit system is known for it",
         }
     rates = solution.well_rates
