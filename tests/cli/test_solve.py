@@ -318,3 +318,11 @@ def test_deck_example_writes_cells_wells_and_units(example_runs):
     assert abs(sum(rates.values())) < 1e-8 * rates["INJE1"]
     reference = anisph.cases.get_case("deck", wells="peaceman").reference()
     assert rates["INJE1"] == pytest.approx(reference.well_rates["INJE1"], rel=1e-8)
+
+
+def test_a_2d_summary_says_its_rates_are_per_unit_thickness(example_runs):
+    code, out = example_runs["layered"]
+    assert code == 0
+    units = json.loads((out / "summary.json").read_text())["units"]
+    assert units["rate"] == "mobility x pressure (per unit thickness)"
+    assert "no unit system" in units["note"]
