@@ -1,6 +1,7 @@
 """``python -m benchmarks``: the benchmark suite (:mod:`benchmarks.run`); ``python -m benchmarks
 geology ...``: the SPE10 benchmark (:mod:`benchmarks.bench_geology`); ``python -m benchmarks fields
-...``: the field models (:mod:`benchmarks.bench_fields`)."""
+...``: the field models (:mod:`benchmarks.bench_fields`); ``python -m benchmarks peers ...``: the
+finite-element peers (:mod:`benchmarks.bench_peers`)."""
 
 import sys
 
@@ -11,6 +12,11 @@ if sys.argv[1:2] == ["geology"]:
 
 if sys.argv[1:2] == ["fields"]:
     from benchmarks.bench_fields import main
+
+    raise SystemExit(main(sys.argv[2:]))
+
+if sys.argv[1:2] == ["peers"]:
+    from benchmarks.bench_peers import main
 
     raise SystemExit(main(sys.argv[2:]))
 
