@@ -24,7 +24,6 @@ Peaceman connection exists.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Mapping
 from typing import Any
@@ -37,7 +36,7 @@ from ..io.cornerpoint.grid import CornerPointGrid, Well
 from ..io.cornerpoint.transmissibility import transmissibilities
 from ..io.cornerpoint.wells import peaceman_index
 from ..system.wells import superpose_rates
-from .two_point import _SOLVERS, _check_tol, _solve
+from .two_point import _SOLVERS, _check_tol, _pressure, _solve
 
 __all__ = ["WELL_MODES", "CellTPFASolution", "tpfa_cells"]
 
@@ -169,15 +168,7 @@ def _pressures(
     out = {}
     for name in modes:
         if name in pressures:
-            value = pressures[name]
-            if isinstance(value, bool):
-                raise TypeError(f"pressures[{name!r}] must be a number, got {value!r}")
-            try:
-                v = float(value)
-            except (TypeError, ValueError):
-                raise TypeError(f"pressures[{name!r}] must be a number, got {value!r}") from None
-            if not math.isfinite(v):
-                raise ValueError(f"pressures[{name!r}] must be finite, got {value!r}")
+            v = _pressure(pressures[name], f"pressures[{name!r}]")
         else:
             kind = grid.wells[name].kind
             if kind not in _DEFAULT_PRESSURE:

@@ -246,20 +246,26 @@ def _well_cells(
             raise ValueError(
                 f"wells: cell {key!r} is not in the grid {grid.shape}: {exc}"
             ) from None
-        if isinstance(value, bool):
-            raise TypeError(f"wells[{key!r}] must be a pressure, got {value!r}")
-        try:
-            v = float(value)
-        except (TypeError, ValueError):
-            raise TypeError(f"wells[{key!r}] must be a pressure, got {value!r}") from None
-        if not math.isfinite(v):
-            raise ValueError(f"wells[{key!r}]: the pressure must be finite, got {value!r}")
+        v = _pressure(value, f"wells[{key!r}]")
         k = tuple(int(i) for i in key)
         if k in out:
             raise ValueError(f"wells: cell {key!r} is given twice")
         out[k] = cell
         values.append(v)
     return out, np.array(values, dtype=np.float64)
+
+
+def _pressure(value: Any, what: str) -> float:
+    """``value`` as a finite pressure; TypeError / ValueError naming ``what`` otherwise."""
+    if isinstance(value, bool):
+        raise TypeError(f"{what} must be a number (a pressure), got {value!r}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{what} must be a number (a pressure), got {value!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{what} must be finite, got {value!r}")
+    return v
 
 
 def _solve(

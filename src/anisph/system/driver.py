@@ -315,12 +315,11 @@ def solve(
     t0 = time.perf_counter()
     with _iterations_task(say, n, opts.tol) as task:
         monitor = None if task is None else _monitor(task)
-        if problem.pure_neumann:
-            p, lin = _solve_pure_neumann(problem, A, b, opts, built.preconditioner, monitor)
-        else:
-            p, lin = solve_linear(
+
+        def linear(rhs: NDArray[np.float64]) -> tuple[NDArray[np.float64], dict[str, Any]]:
+            return solve_linear(
                 A,
-                b,
+                rhs,
                 solver=opts.solver,
                 tol=opts.tol,
                 maxiter=opts.maxiter,
@@ -330,8 +329,13 @@ def solve(
                 monitor=monitor,
                 row_scale=built.row_scale,
             )
+
+        if problem.pure_neumann:
+            p, lin = _solve_pure_neumann(problem, A, b, opts, built.preconditioner, monitor)
+        else:
+            p, lin = linear(b)
         if problem.well_index is not None and problem.wells.rate_controlled:
-            p, b, lin = _rate_wells(problem, A, b, p, lin, volumes, opts, built, monitor)
+            p, b, lin = _rate_wells(problem, A, b, p, lin, volumes, linear)
     # Identity rows: an iterative solve meets them only to its tolerance; the data are known
     # exactly.
     p[problem.dirichlet_mask] = problem.dirichlet_values
@@ -500,13 +504,12 @@ def _rate_wells(
     p0: NDArray[np.float64],
     lin: dict[str, Any],
     volumes: NDArray[np.float64],
-    opts: SolverOptions,
-    built: Any,
-    monitor: Any,
+    linear: Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], dict[str, Any]]],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], dict[str, Any]]:
     """The solve with the rate-controlled wells' bottom-hole pressures as unknowns: one more
-    solve of A per such well (:func:`anisph.system.wells.superpose_rates`); the right-hand side
-    and the solver's report with them, ``lin["well_pressures"]`` every Peaceman well's."""
+    ``linear`` solve of A per such well (:func:`anisph.system.wells.superpose_rates`); the
+    right-hand side and the solver's report with them, ``lin["well_pressures"]`` every Peaceman
+    well's."""
     wells = problem.wells
     rate_wells = wells.rate_controlled
     units, connections, targets = [], [], []
@@ -522,18 +525,7 @@ def _rate_wells(
     iterations = [lin["iterations"]]
 
     def solve(rhs: NDArray[np.float64]) -> NDArray[np.float64]:
-        x, more = solve_linear(
-            A,
-            rhs,
-            solver=opts.solver,
-            tol=opts.tol,
-            maxiter=opts.maxiter,
-            krylov=opts.krylov,
-            preconditioner=built.preconditioner,
-            filtered=built.preconditioner is not None,
-            monitor=monitor,
-            row_scale=built.row_scale,
-        )
+        x, more = linear(rhs)
         iterations.append(more["iterations"])
         return x
 

@@ -175,9 +175,13 @@ class CornerPointGrid:
 
     @property
     def flow_centres(self) -> NDArray[np.float64]:
-        """The cell centres the half-transmissibilities are measured from, (n, 3): the mean of
-        each cell's 8 corners, Eclipse's (and OPM Flow's) convention."""
-        return self.corners.mean(axis=1)
+        """The cell centres the half-transmissibilities are measured from, (n, 3):
+        :func:`anisph.io.cornerpoint.transmissibility.cell_centres` (the mean of each cell's 8
+        corners, Eclipse's and OPM Flow's convention), so that the scheme's faces and the
+        reference's transmissibilities start from the same points."""
+        from .transmissibility import cell_centres
+
+        return cell_centres(self)
 
     def frames(self) -> NDArray[np.float64]:
         """Orthonormal frames of the cells, (n, 3, 3), columns the directions of I, J, K: the
