@@ -32,21 +32,17 @@ def flux_operator(
     material (series mean off I's own directional mobility by more than JUMP) weigh ONE_SIDED,
     unless the faces left would not determine u~ (then all weigh 1).
     """
-    d = direction.shape[1]
     owner = np.concatenate([a, b])
     other = np.concatenate([b, a])
     normal = np.concatenate([direction, -direction])
     tt = np.concatenate([t, t])
     aa = np.concatenate([area, area])
     same = np.concatenate([same_a, same_b])
-    outer = aa[:, None, None] * normal[:, :, None] * normal[:, None, :]
-    full = np.zeros((n, d, d))
-    np.add.at(full, owner, outer)
     weight = np.where(same, 1.0, ONE_SIDED)
-    one = np.zeros((n, d, d))
-    np.add.at(one, owner, weight[:, None, None] * outer)
+    full = _gram(owner, normal, aa, n)
+    one = _gram(owner, normal, weight * aa, n) if not same.all() else full
     ev_full = np.linalg.eigvalsh(full)
-    ev_one = np.linalg.eigvalsh(one)
+    ev_one = np.linalg.eigvalsh(one) if one is not full else ev_full
     with np.errstate(divide="ignore", invalid="ignore"):
         cond_full = ev_full[:, 0] / ev_full[:, -1]
         cond_one = ev_one[:, 0] / ev_one[:, -1]
@@ -54,13 +50,35 @@ def flux_operator(
     sided = cond_one >= 0.1 * cond_full
     weight = np.where(sided[owner], weight, 1.0)
     gram = np.where(sided[:, None, None], one, full)
+    ev = np.where(sided[:, None], ev_one, ev_full)
     # A particle whose faces do not span every direction (a corner of the box) gets the
-    # least-norm fit.
-    inv_gram = np.linalg.pinv(gram, rcond=1e-12, hermitian=True)
+    # least-norm fit (the pseudo-inverse, cut at 1e-12 of the largest eigenvalue); the others,
+    # nearly all, the batched inverse, which gives the same.
+    with np.errstate(invalid="ignore"):
+        closed = ev[:, 0] > 1e-12 * ev[:, -1]
+    inv_gram = np.empty_like(gram)
+    inv_gram[closed] = np.linalg.inv(gram[closed])
+    if not closed.all():
+        inv_gram[~closed] = np.linalg.pinv(gram[~closed], rcond=1e-12, hermitian=True)
     back = np.linalg.inv(metric)
     coeff = np.einsum("ab,pbc,pc->pa", back, inv_gram[owner], normal) * (weight * tt)[:, None]
     # F_f = T_f (p_I - p_J): the coefficient of p_J - p_I is -coeff.
     return listed_gradient_matrix(owner, other, -coeff, n)
+
+
+def _gram(
+    owner: NDArray[np.int64], normal: NDArray[np.float64], weight: NDArray[np.float64], n: int
+) -> NDArray[np.float64]:
+    """sum_f w_f n_f n_f^T per owner, (n, d, d), by bincount (np.add.at on (F, d, d) blocks was
+    most of the assembly of a 1e6-cell grid)."""
+    d = normal.shape[1]
+    gram = np.empty((n, d, d))
+    for i in range(d):
+        for j in range(i, d):
+            gram[:, i, j] = gram[:, j, i] = np.bincount(
+                owner, weight * normal[:, i] * normal[:, j], n
+            )
+    return gram
 
 
 def uncut(
