@@ -18,9 +18,10 @@ from . import cases, reference
 from .analysis import monotonicity
 from .analysis.errors import errors
 from .cases.casefile import load_case
-from .core import kernels, sph
+from .core import domains, kernels, sph
 from .core.cloud import ParticleCloud, jitter, lattice, shepard_volumes, smooth_map
 from .core.exceptions import AnisphWarning, SolverError
+from .core.fill import fill
 from .core.sph import Geometry
 from .core.tensors import TensorField
 from .io.cornerpoint import CornerPointGrid
@@ -28,6 +29,7 @@ from .io.fvca5 import read_fvca5
 from .io.grids import CartesianGrid
 from .io.points import read_cloud, write
 from .io.reservoir import read_grid
+from .io.surfaces import read_domain
 from .operators import SCHEMES, assemble
 from .system.driver import solve
 from .system.options import Discretisation, SolverOptions
@@ -64,13 +66,16 @@ __all__ = [
     "__version__",
     "assemble",
     "cases",
+    "domains",
     "errors",
+    "fill",
     "jitter",
     "kernels",
     "lattice",
     "load_case",
     "monotonicity",
     "read_cloud",
+    "read_domain",
     "read_fvca5",
     "read_grid",
     "reference",

@@ -5,8 +5,13 @@ assembly, SPH sums.
     cubic spline and Wendland C2, support 2h, parameterised by h only
 :mod:`~anisph.core.cloud`
     the immutable :class:`ParticleCloud`; lattice, jitter, smooth map; Shepard and Voronoi volumes
+:mod:`~anisph.core.domains`, :mod:`~anisph.core.fill`
+    domains by their signed distance (box, polygon, closed surface, implicit) and the clouds
+    that fill them
 :mod:`~anisph.core.neighbours`
-    the ordered pair list (r_IJ < 2h) in CSR order
+    the ordered pair list (r_IJ < 2h, or 2 h_IJ with variable supports) in CSR order
+:mod:`~anisph.core.smoothing`
+    one smoothing length for the cloud or one per particle from its local spacing
 :mod:`~anisph.core.assembly`
     CSR matrices straight from the pair list; identity (Dirichlet) rows
 :mod:`~anisph.core.tensors`

@@ -19,6 +19,7 @@ from .blocks import pair_blocks
 from .cells import CellFaces
 from .compiled.shapes import kernel_code
 from .compiled.shepard import shepard_sums
+from .domains import Domain
 from .kernels import Kernel, get_kernel
 
 DEFAULT_ETA = 2.0
@@ -80,6 +81,10 @@ class ParticleCloud:
         The faces between the cells the particles stand for, when they come from a grid
         (:mod:`anisph.core.cells`): the conservative scheme then takes them instead of Voronoi
         cells, and ``volumes`` should be the cells' volumes.
+    domain : Domain, optional
+        The domain the particles fill (:mod:`anisph.core.domains`, :func:`anisph.fill`): the
+        cell schemes clip their cells by its boundary. ``None``: the cloud's bounding box, where
+        every boundary particle lies on it.
     """
 
     __slots__ = (
@@ -91,6 +96,7 @@ class ParticleCloud:
         "_fields",
         "_scale",
         "_cells",
+        "_domain",
         "_reference",
         "volume_method",
     )
@@ -105,6 +111,7 @@ class ParticleCloud:
         fields: Mapping[str, ArrayLike] | None = None,
         scale: ArrayLike | None = None,
         cells: CellFaces | None = None,
+        domain: Domain | None = None,
     ) -> None:
         pts = _validate_points(points)
         n, dim = pts.shape
@@ -172,6 +179,12 @@ class ParticleCloud:
                 # frame.
                 raise ValueError("a cloud with cells takes no scale (the faces fix the frame)")
         object.__setattr__(self, "_cells", cells)
+        if domain is not None:
+            if not isinstance(domain, Domain):
+                raise TypeError(f"domain must be a Domain, got {type(domain).__name__}")
+            if domain.dim != dim:
+                raise ValueError(f"domain: it is {domain.dim}D, the points are {dim}D")
+        object.__setattr__(self, "_domain", domain)
         object.__setattr__(self, "_reference", None)
 
     def __setattr__(self, name: str, value: object) -> None:
@@ -222,14 +235,19 @@ class ParticleCloud:
         return self._cells
 
     @property
+    def domain(self) -> Domain | None:
+        """The domain the particles fill, or None (see the class docstring)."""
+        return self._domain
+
+    @property
     def scale(self) -> NDArray[np.float64] | None:
         """The axis length units S of the kernels, (d,), or None (see the class docstring)."""
         return self._scale
 
     def reference(self) -> ParticleCloud:
         """The cloud the kernels see: points S^-1 r, volumes V / det S, spacing dx / (det S)^(1/d),
-        unit normals along S n, the same boundary and fields, no scale; the cloud itself when it
-        has no scale.
+        unit normals along S n, the same boundary and fields, the domain scaled by S^-1, no scale;
+        the cloud itself when it has no scale.
 
         Built once and kept (a :class:`~anisph.Geometry` of a scaled cloud is built on it). A
         field ``"area"`` (boundary areas, see :func:`anisph.system.neumann.conservative_rows`)
@@ -260,6 +278,7 @@ class ParticleCloud:
                 spacing=self._spacing / det ** (1.0 / self.dim),
                 normals=normals,
                 fields=fields,
+                domain=None if self._domain is None else self._domain.scaled(1.0 / s),
             )
             object.__setattr__(self, "_reference", ref)
         return self._reference
@@ -291,6 +310,7 @@ class ParticleCloud:
             "fields": self._fields,
             "scale": self._scale,
             "cells": self._cells,
+            "domain": self._domain,
         }
         unknown = set(changes) - set(args)
         if unknown:
@@ -317,6 +337,7 @@ class ParticleCloud:
             fields={k: v[order] for k, v in self._fields.items()},
             scale=self._scale,
             cells=None if self._cells is None else self._cells.renumbered(order),
+            domain=self._domain,
         )
         object.__setattr__(new, "volume_method", self.volume_method)
         return new, order
