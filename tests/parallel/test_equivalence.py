@@ -59,8 +59,16 @@ def _strong() -> anisph.Problem:
     )
 
 
+def _disc() -> anisph.Problem:
+    # A cloud that carries its domain: voronoi clips its cells by the circle, mfdm's boundary
+    # points are its rays' exits through it.
+    cloud = anisph.fill(anisph.domains.disc((0.5, 0.5), 0.5), 0.07, jitter=0.3, seed=5)
+    return anisph.cases.get_case("seed").problem(cloud)
+
+
 CASES = {
     "2d": _seed_2d,
+    "disc": _disc,
     "3d": _seed_3d,
     "neumann": _neumann,
     "layered": _layered,
@@ -154,6 +162,16 @@ def test_mfdm_halo_follows_the_anisotropy(size):
         return
     dp, dA, _, _ = found
     assert dp < TOL and dA < 1e-12
+
+
+@pytest.mark.parametrize("size", SIZES)
+@pytest.mark.parametrize("scheme", ["voronoi", "mfdm"])
+def test_a_domain_travels_with_the_parts(scheme, size):
+    found = agreement("disc", scheme, size)
+    if found is None:
+        return
+    dp, dA, db, _ = found
+    assert dp < TOL and dA < 1e-12 and db < 1e-12
 
 
 @pytest.mark.parametrize("size", SIZES)

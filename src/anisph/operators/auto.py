@@ -6,14 +6,16 @@
   case): there ``voronoi``, monotone and second order in p;
 - ``voronoi`` where M jumps and voronoi is consistent for it: M a scalar multiple of its mean
   tensor (isotropic media of any contrast) or diagonal in the axes (reservoir grids; on lattices
-  it is TPFA), on a box in 2D or 3D; conservative and monotone at any contrast;
+  it is TPFA), in 2D or 3D on a box or the cloud's own domain; conservative and monotone at any
+  contrast;
 - ``voronoi`` on a cloud that carries its grid's cells (a reservoir grid's cloud): the grid's
   own faces, two-point fluxes (TPFA on the grid), whatever the medium;
-- ``ntpfa`` where M jumps and neither holds (its anisotropy varies in direction), on a box in 2D
-  or 3D: nonlinear two-point fluxes, conservative, monotone and consistent for full tensors;
+- ``ntpfa`` where M jumps and neither holds (its anisotropy varies in direction), in 2D or 3D on
+  a box or the cloud's own domain: nonlinear two-point fluxes, conservative, monotone and
+  consistent for full tensors;
 - ``brookshaw`` with an :class:`~anisph.core.exceptions.AnisphWarning` where M jumps and no cell
-  scheme applies (1D, or a domain other than a box): monotone and conservative, but not
-  consistent in the anisotropic part.
+  scheme applies (1D, or boundary particles off the bounding box of a cloud without a domain):
+  monotone and conservative, but not consistent in the anisotropic part.
 
 ``anisph run`` keeps the talk's scheme (lukyanov-vuik), which stays available by name.
 """
@@ -63,7 +65,8 @@ class Medium:
     Attributes
     ----------
     dim : the cloud's dimension
-    box : whether every boundary particle lies on the cloud's bounding box (voronoi applies)
+    box : whether the cells can be clipped (voronoi applies): the cloud has a domain
+        (:attr:`ParticleCloud.domain`) or every boundary particle lies on its bounding box
     jumps : whether some particle's tr M differs from one of its 2d nearest neighbours' by more
         than :data:`JUMP_RATIO`
     defect : max_I cond(S M_I S) - 1 against the log-Euclidean mean tensor
@@ -96,10 +99,17 @@ class Medium:
         )
 
     @classmethod
-    def of_part(cls, part: Part, boundary: NDArray[np.bool_], cells: bool = False) -> Medium:
+    def of_part(
+        cls,
+        part: Part,
+        boundary: NDArray[np.bool_],
+        cells: bool = False,
+        domain: bool = False,
+    ) -> Medium:
         """:meth:`of` the whole cloud from a part of it (collective): sums, extremes and flags
         over the parts' owned particles; the jump test's nearest neighbours among the part's
-        particles and ghosts. ``boundary``: the part's boundary mask."""
+        particles and ghosts. ``boundary``: the part's boundary mask; ``domain``: whether the
+        cloud has a domain."""
         points, tensors, own = part.points, part.tensors, part.owned
         mine = np.ascontiguousarray(tensors[own])
         d = points.shape[1]
@@ -115,7 +125,7 @@ class Medium:
         low, high = part.box
         own_points = points[own]
         _, _, on_low, on_high = box_faces(own_points, low, high)
-        on_box = bool((on_low | on_high).any(axis=1)[boundary[own]].all())
+        on_box = domain or bool((on_low | on_high).any(axis=1)[boundary[own]].all())
         defect = anisotropy_defect(mine, metric) if len(mine) else -1.0
         return cls(
             dim=d,
@@ -175,7 +185,8 @@ def decide(medium: Medium) -> tuple[str, str]:
             "monotone and consistent there"
         )
     warnings.warn(
-        "M jumps and no cell scheme applies (1D, or a domain other than a box): the default "
+        "M jumps and no cell scheme applies (1D, or boundary particles off the bounding box of a "
+        "cloud without a domain: anisph.fill gives a cloud its domain): the default "
         "scheme 'brookshaw' is monotone and conservative there, but not consistent in the "
         "anisotropic part; compare with scheme='mfdm' (positive stencils) or "
         "scheme='full-moment' (consistent, not monotone)",
@@ -184,7 +195,8 @@ def decide(medium: Medium) -> tuple[str, str]:
     )
     return (
         "brookshaw",
-        "M jumps and no cell scheme applies: 1D, or a domain other than a box (warned)",
+        "M jumps and no cell scheme applies: 1D, or boundary particles off the box of a cloud "
+        "without a domain (warned)",
     )
 
 
@@ -197,6 +209,8 @@ def coupling(tensors: NDArray[np.float64]) -> float:
 
 
 def _on_box(cloud: ParticleCloud) -> bool:
+    if cloud.domain is not None:
+        return True
     _, _, on_low, on_high = box_faces(cloud.points)
     return bool((on_low | on_high).any(axis=1)[cloud.boundary].all())
 

@@ -246,7 +246,9 @@ def solve(
             if rank:
                 warnings.simplefilter("ignore", AnisphWarning)
             boundary = _reference(ranks, distributed, part)[0].boundary
-            name, reason = decide(Medium.of_part(whole, boundary, part.cells is not None))
+            name, reason = decide(
+                Medium.of_part(whole, boundary, part.cells is not None, part.domain is not None)
+            )
         disc = dataclasses.replace(disc, scheme=name)
         chosen = {"scheme": name, "reason": reason}
         say(f"scheme auto: {name} ({reason})")

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from ..core.cells import CellFaces
 from ..core.cloud import ParticleCloud
+from ..core.domains import Domain
 from ..core.tensors import TensorField
 from ..system.problem import Problem, _check_length, _mask, _subset_values, _values
 from ._mpi import mpi
@@ -64,6 +65,8 @@ class Part:
         (:meth:`ParticleCloud.with_shepard_volumes`), or None for the cloud's own default
     cells : the whole cloud's grid faces (:attr:`ParticleCloud.cells`, in the whole cloud's
         numbers; every rank holds them all), or None
+    domain : the whole cloud's domain (:attr:`ParticleCloud.domain`; every rank holds it), or
+        None
     """
 
     arrays: Mapping[str, NDArray[Any]]
@@ -74,6 +77,7 @@ class Part:
     volume_method: str = "given"
     shepard: tuple[float, str] | None = None
     cells: CellFaces | None = None
+    domain: Domain | None = None
 
     @property
     def size(self) -> int:
@@ -110,6 +114,7 @@ class Part:
             scale=cloud.scale,
             volume_method=cloud.volume_method,
             cells=cloud.cells,
+            domain=cloud.domain,
         )
 
     def with_arrays(self, **arrays: NDArray[Any]) -> Part:
@@ -136,6 +141,7 @@ class Part:
             fields=fields,
             scale=self.scale,
             cells=None if self.cells is None else self.cells.restricted(a["index"]),
+            domain=self.domain,
         )
 
     def cell_reach(self) -> float:
@@ -518,6 +524,7 @@ class LocalProblem(Problem):
             normals=None if cloud.normals is None else cloud.normals[rows],
             fields=fields,
             scale=cloud.scale,
+            domain=cloud.domain,
         )
         place = {
             "dirichlet": np.cumsum(self.dirichlet_mask) - 1,

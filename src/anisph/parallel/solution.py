@@ -148,6 +148,7 @@ class ParallelSolution:
             normals=whole.get("normals"),
             fields={k[len(FIELD) :]: v for k, v in whole.items() if k.startswith(FIELD)},
             scale=cloud.scale,
+            domain=cloud.domain,
         )
         object.__setattr__(full, "volume_method", cloud.volume_method)
         mobility = problem.mobility

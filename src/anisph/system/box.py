@@ -1,7 +1,7 @@
-"""The boundary of a problem on a box, as the positive stencils see it
-(:class:`anisph.operators.positive.boundary.BoxBoundary`): which parts of the faces carry
-Dirichlet data (known at any point: the problem's ``dirichlet`` callable) and which a flux
-condition.
+"""The boundary of a problem, as the positive stencils and the cell schemes see it
+(:class:`anisph.operators.positive.boundary.BoxBoundary`): the cloud's bounding box, or its own
+domain when it has one; which parts of the boundary carry Dirichlet data (known at any point: the
+problem's ``dirichlet`` callable) and which a flux condition.
 """
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..operators.positive import DIRICHLET, FLUX, BoxBoundary
+from ..operators.voronoi.walls import ON_WALL
 from .problem import Problem
 
 BOX_TOLERANCE = 1e-9
@@ -28,18 +29,34 @@ def box_boundary(
     (the stencils then use the particles only). ``box`` (lower, upper) replaces the cloud's own
     bounding box: a part of a cloud (:mod:`anisph.parallel`) takes the whole cloud's.
 
+    A cloud with a domain other than a box (:attr:`~anisph.core.cloud.ParticleCloud.domain`)
+    has its boundary particles on the domain's boundary (within
+    :data:`~anisph.operators.voronoi.walls.ON_WALL` spacings) listed instead, and the domain
+    travels with them (its distances and rays' exits).
+
     Boundary particles off the box (a hole's) stay ordinary neighbours; rows for the problem's
     unknowns only.
     """
     cloud = problem.cloud
     pts = cloud.points
-    lo, hi = (pts.min(axis=0), pts.max(axis=0)) if box is None else box
-    if not (hi > lo).all():
-        return None
-    tol = BOX_TOLERANCE * float(np.max(hi - lo))
-    on_box = cloud.boundary & (
-        (np.abs(pts - lo) <= tol).any(axis=1) | (np.abs(pts - hi) <= tol).any(axis=1)
-    )
+    domain = cloud.domain
+    if domain is not None and not domain.is_box:
+        lo, hi = domain.lower, domain.upper
+        on_box = cloud.boundary & (np.abs(domain.distance(pts)) <= ON_WALL * cloud.spacing)
+    else:
+        if box is not None:
+            lo, hi = box
+        elif domain is not None:
+            lo, hi = domain.lower, domain.upper
+        else:
+            lo, hi = pts.min(axis=0), pts.max(axis=0)
+        domain = None
+        if not (hi > lo).all():
+            return None
+        tol = BOX_TOLERANCE * float(np.max(hi - lo))
+        on_box = cloud.boundary & (
+            (np.abs(pts - lo) <= tol).any(axis=1) | (np.abs(pts - hi) <= tol).any(axis=1)
+        )
     if not on_box.any():
         return None
     condition = np.zeros(cloud.n, dtype=np.int8)
@@ -59,4 +76,5 @@ def box_boundary(
         normals=cloud.normals if neumann.any() else None,
         neumann_values=values if neumann.any() else None,
         unknown=problem.unknown_mask,
+        domain=domain,
     )

@@ -1,5 +1,6 @@
-"""The boundary of a box domain as the positive stencils see it (theory §5.5): its conditions
-(:class:`BoxBoundary`) and the candidates it adds to rows within their radius of it.
+"""The boundary of a domain as the positive stencils see it (theory §5.5): its conditions
+(:class:`BoxBoundary`: the cloud's bounding box, or the cloud's own domain) and the candidates it
+adds to rows within their radius of it.
 
 - **Boundary points** (Shortley-Weller): where the ray from r_I opposite to a candidate offset, or
   along one of the offsets +-e_k of the lattice reduction of M_I
@@ -36,11 +37,20 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from ...core.domains import Domain
 from .cache import QUANTUM, _hash_rows
 from .candidates import _FLUX_MINUS, _FLUX_PLUS, _PARTICLE, _POINT, _Candidates, _from_owners
 
 DIRICHLET, FLUX = 1, 2
 """Conditions of the parts of a :class:`BoxBoundary` (0: neither, no candidates there)."""
+
+RAY_SAMPLES = 64
+"""Points along a ray (to the bounding box) at which a domain's signed distance is sampled for
+its first exit, which bisection then finds."""
+
+RAY_BISECTIONS = 50
+"""Bisection steps of a ray's exit through a domain's boundary (to round-off of the ray's
+length)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,6 +81,9 @@ class BoxBoundary:
     unknown : (N,) bool array, optional
         The particles that need a scheme row (the others are fixed by the problem); None: every
         interior particle.
+    domain : Domain, optional
+        The cloud's domain when it is not the box: distances and rays' exits are then the
+        domain's (``lower``, ``upper`` its bounding box).
     """
 
     lower: NDArray[np.float64]
@@ -82,6 +95,7 @@ class BoxBoundary:
     normals: NDArray[np.float64] | None = None
     neumann_values: NDArray[np.float64] | None = None
     unknown: NDArray[np.bool_] | None = None
+    domain: Domain | None = None
 
     def __post_init__(self) -> None:
         lo = np.asarray(self.lower, dtype=np.float64)
@@ -128,14 +142,53 @@ class BoxBoundary:
         return values
 
     def distance(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Distance of points ``x`` (Q, d) to the box's boundary (x inside)."""
+        """Distance of points ``x`` (Q, d) to the boundary (x inside)."""
+        if self.domain is not None:
+            return -self.domain.distance(x)
         return np.minimum(x - self.lower, self.upper - x).min(axis=1)
 
     def exit(
         self, x: NDArray[np.float64], v: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Where the rays x + t v (t > 0) from points inside the box leave it: (t, exit point),
-        the point's coordinate on its face set to the face exactly."""
+        the point's coordinate on its face set to the face exactly. With a ``domain``: its first
+        exit, the first sign change of phi among :data:`RAY_SAMPLES` points to the box's exit
+        refined by bisection (inf where the ray reaches the box inside the domain)."""
+        if self.domain is not None:
+            return self._domain_exit(x, v)
+        return self._box_exit(x, v)
+
+    def _domain_exit(
+        self, x: NDArray[np.float64], v: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        assert self.domain is not None
+        t_box, _ = self._box_exit(x, v)
+        steps = np.linspace(0.0, 1.0, RAY_SAMPLES + 1)[1:]
+        q, d = x.shape
+        phi = self.domain.distance(
+            (x[:, None, :] + (steps[None, :] * t_box[:, None])[..., None] * v[:, None, :]).reshape(
+                -1, d
+            )
+        ).reshape(q, RAY_SAMPLES)
+        outside = phi >= 0.0
+        found = outside.any(axis=1)
+        first = np.argmax(outside, axis=1)
+        hi = np.where(found, steps[first], 1.0) * t_box
+        lo = np.where(first > 0, steps[np.maximum(first - 1, 0)], 0.0) * t_box
+        for _ in range(RAY_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            out = self.domain.distance(x + mid[:, None] * v) >= 0.0
+            hi = np.where(out, mid, hi)
+            lo = np.where(out, lo, mid)
+        t = np.where(found, hi, np.inf)
+        y = x + np.where(found, hi, 0.0)[:, None] * v
+        if found.any():
+            y[found] = self.domain.closest(y[found])[0]
+        return t, y
+
+    def _box_exit(
+        self, x: NDArray[np.float64], v: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         with np.errstate(divide="ignore", invalid="ignore"):
             low = np.where(v < 0, (self.lower - x) / v, np.inf)
             high = np.where(v > 0, (self.upper - x) / v, np.inf)

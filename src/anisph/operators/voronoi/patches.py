@@ -1,7 +1,8 @@
-"""The box patches of voronoi's cells (theory §12.2): the parts of a cell on a box face that
-belong to a particle off that face, the condition each takes from the problem's boundary
-(Dirichlet data at the patch's foot, or the prescribed flux), and the boundary particles' areas on
-the box.
+"""The patches of voronoi's cells (theory §12.1, §15.2): the parts of a cell on a box face (or a
+wall of the cloud's domain, :mod:`~anisph.operators.voronoi.walls`) that belong to a particle off
+it, the boundary particle each hands its condition to, the condition each takes from the
+problem's boundary (Dirichlet data at the patch's foot, or the prescribed flux fitted along the
+wall), and the boundary particles' areas on the boundary.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
@@ -129,19 +131,9 @@ def box_patches(
     # Outward: from the owner toward the face (x_axis - value = gap shrinks).
     normal = -np.sign(gap)[:, None] * nu / nu_norm[:, None]
     side = side[live]
-    target = np.full(len(owner), -1, dtype=np.int64)
-    anywhere = np.flatnonzero(boundary)
-    # A particle on an edge or corner of the box has its condition (and normal) from another
-    # face too: the face's own particles come first.
-    single = (on_low.sum(axis=1) + on_high.sum(axis=1)) == 1
-    for face in np.unique(side):
-        here = side == face
-        on = (on_low if face < d else on_high)[:, face % d] & boundary
-        inner = on & single
-        candidates = np.flatnonzero(inner if inner.any() else on) if on.any() else anywhere
-        if len(candidates):
-            _, nearest = cKDTree(y[candidates]).query(centroid[here])
-            target[here] = candidates[nearest]
+    target = nearest_on_walls(
+        y, centroid, side, box_incidence(on_low, on_high), boundary, np.flatnonzero(boundary)
+    )
     keep = (target >= 0) & (target != owner)
     return Patches(
         owner=owner[keep],
@@ -188,43 +180,97 @@ def dirichlet_at(boundary: BoxBoundary, points: NDArray[np.float64]) -> NDArray[
     return values
 
 
-def neumann_on_faces(
-    boundary: BoxBoundary,
-    pts: NDArray[np.float64],
+def box_incidence(on_low: NDArray[np.bool_], on_high: NDArray[np.bool_]) -> sp.csr_matrix:
+    """Which box faces each particle lies on, (N, 2d): column a for the low face of axis a, d + a
+    for the high one (the patches' ``side``)."""
+    on = np.concatenate([on_low, on_high], axis=1)
+    rows, cols = np.nonzero(on)
+    return sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=on.shape)
+
+
+def nearest_on_walls(
+    y: NDArray[np.float64],
     at: NDArray[np.float64],
     side: NDArray[np.int64],
-    on_low: NDArray[np.bool_],
-    on_high: NDArray[np.bool_],
+    incidence: sp.csr_matrix,
+    boundary: NDArray[np.bool_] | None = None,
+    fallback: NDArray[np.int64] | None = None,
+) -> NDArray[np.int64]:
+    """The nearest particle (in y) to each point ``at`` (in y) among the particles on its wall
+    ``side`` (``incidence`` (N, W), boundary particles only where ``boundary`` is given): those
+    on that wall alone first (a particle on an edge or corner has its condition from another
+    wall too), then any on it, then the ``fallback`` particles; -1 where none is left."""
+    target = np.full(len(at), -1, dtype=np.int64)
+    walls_of = np.diff(incidence.indptr)
+    for w in np.unique(side):
+        here = side == w
+        on = np.asarray(incidence[:, w].todense()).ravel() > 0
+        if boundary is not None:
+            on &= boundary
+        inner = on & (walls_of == 1)
+        if on.any():
+            candidates = np.flatnonzero(inner if inner.any() else on)
+        elif fallback is not None:
+            candidates = fallback
+        else:
+            continue
+        if len(candidates):
+            _, nearest = cKDTree(y[candidates]).query(at[here])
+            target[here] = candidates[nearest]
+    return target
+
+
+def neumann_on_walls(
+    neumann: NDArray[np.bool_],
+    values: NDArray[np.float64],
+    pts: NDArray[np.float64],
+    at: NDArray[np.float64],
+    normal: NDArray[np.float64],
+    side: NDArray[np.int64],
+    incidence: sp.csr_matrix,
 ) -> NDArray[np.float64]:
-    """q_N at points ``at`` of the faces ``side`` (axis, + d for the high one): the least-squares
-    linear fit, in the face's coordinates, of the data of the d + 1 nearest Neumann particles of
-    the face off its edges (exact for linear data; the nearest one's datum where the face has
-    fewer than d such particles)."""
-    if boundary.neumann is None or boundary.neumann_values is None:
-        raise ValueError("boundary: FLUX points need the Neumann particles and neumann_values")
+    """q_N at points ``at`` of the walls ``side`` (outward unit normals ``normal`` in r): the
+    least-squares linear fit, in the wall's tangent coordinates at each point, of the data of the
+    d + 1 nearest Neumann particles on the wall off its edges (exact for linear data on a plane;
+    the nearest one's datum where the wall has fewer than d such particles)."""
     d = pts.shape[1]
-    values = np.asarray(boundary.neumann_values, dtype=np.float64)
-    single = (on_low.sum(axis=1) + on_high.sum(axis=1)) == 1
+    walls_of = np.diff(incidence.indptr)
     out = np.empty(len(at))
-    for face in np.unique(side):
-        here = np.flatnonzero(side == face)
-        on = (on_low if face < d else on_high)[:, face % d] & boundary.neumann
-        inner = on & single
+    for w in np.unique(side):
+        here = np.flatnonzero(side == w)
+        on = (np.asarray(incidence[:, w].todense()).ravel() > 0) & neumann
+        inner = on & (walls_of == 1)
         candidates = np.flatnonzero(inner if inner.sum() >= d else on)
         if not len(candidates):
             raise ValueError(
-                f"boundary: a FLUX patch lies on box face {face} (axis {face % d}), which has no "
-                "Neumann particle"
+                f"boundary: a FLUX patch lies on wall {w} of the domain, which has no Neumann "
+                "particle"
             )
-        tangent = [a for a in range(d) if a != face % d]
         k = min(d + 1, len(candidates))
         if k < d:
             _, nearest = cKDTree(pts[candidates]).query(at[here])
             out[here] = values[candidates[nearest]]
             continue
         _, near = cKDTree(pts[candidates]).query(at[here], k=k)
-        offsets = pts[candidates[near]][:, :, tangent] - at[here][:, None, tangent]
-        design = np.concatenate([np.ones((len(here), k, 1)), offsets], axis=2)
+        offsets = pts[candidates[near]] - at[here][:, None, :]
+        nu = normal[here]
+        tangent = offsets - np.einsum("pka,pa->pk", offsets, nu)[:, :, None] * nu[:, None, :]
+        basis = _tangent_basis(nu)
+        coords = np.einsum("pka,pma->pkm", tangent, basis)
+        design = np.concatenate([np.ones((len(here), k, 1)), coords], axis=2)
         coeff = np.einsum("pmk,pk->pm", np.linalg.pinv(design), values[candidates[near]])
         out[here] = coeff[:, 0]
     return out
+
+
+def _tangent_basis(nu: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(K, d - 1, d) orthonormal bases of the planes normal to the unit vectors ``nu``."""
+    d = nu.shape[1]
+    if d == 2:
+        return np.stack([-nu[:, 1], nu[:, 0]], axis=1)[:, None, :]
+    # The axis least aligned with nu, crossed with it, spans the plane with a second cross.
+    axis = np.eye(3)[np.argmin(np.abs(nu), axis=1)]
+    t1 = np.cross(nu, axis)
+    t1 /= np.linalg.norm(t1, axis=1)[:, None]
+    t2 = np.cross(nu, t1)
+    return np.stack([t1, t2], axis=1)

@@ -18,7 +18,8 @@ from ...core.tensors import TensorField
 from ..frame import Frame, box_faces, metric_anisotropy, metric_transform
 from ..positive import DIRICHLET, FLUX, BoxBoundary
 from .cells import Cells, check_box, clipped_cells
-from .patches import dirichlet_at, neumann_on_faces, patch_conditions
+from .patches import box_incidence, dirichlet_at, neumann_on_walls, patch_conditions
+from .walls import domain_cells
 
 
 @dataclass(frozen=True, eq=False)
@@ -31,7 +32,6 @@ class Tessellation:
     y : (N, d) the particles in y
     metric : (d, d) S
     tensors : (N, d, d) M at the particles (in r)
-    box : (lo, hi, on_low, on_high) of :func:`anisph.operators.frame.box_faces`
     cells : the clipped cells (faces a-b, areas in y, patches)
     length, unit : (F,) |y_b - y_a| and (F, d) the unit vector from y_a to y_b
     kind : (K,) each patch's condition (0, DIRICHLET or FLUX; :mod:`~anisph.operators.positive`)
@@ -46,7 +46,6 @@ class Tessellation:
     y: NDArray[np.float64]
     metric: NDArray[np.float64]
     tensors: NDArray[np.float64]
-    box: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_]]
     cells: Cells
     length: NDArray[np.float64]
     unit: NDArray[np.float64]
@@ -68,14 +67,17 @@ def tessellate(
 ) -> Tessellation:
     """The :class:`Tessellation` of ``geometry``'s cloud in the metric of ``mobility`` (the
     whole cloud's ``frame`` on a part of it; ``in_metric`` False: in r, S = I), the patches'
-    conditions from ``boundary``.
+    conditions from ``boundary``. The cells are clipped by the cloud's domain where it has one
+    other than a box (:mod:`~anisph.operators.voronoi.walls`), else by its bounding box
+    (:mod:`~anisph.operators.voronoi.cells`).
 
     A DIRICHLET patch's foot is y_I + delta n (delta the height of I above the face in y, n its
     outward unit normal in y) taken back to r; where a non-diagonal S puts it off the face next
-    to an edge, the nearest point of the face. A FLUX patch's outflow is q A, q the face's
-    Neumann data fitted linearly along it at the patch's centroid and A = |S n| A~ its area in
-    r. ValueError (naming ``scheme``) for a 1D cloud, a boundary particle off the box or an
-    empty cell.
+    to an edge, the nearest point of the boundary (a curved wall's foot stays on its tangent
+    plane). A FLUX patch's outflow
+    is q A, q the face's Neumann data fitted linearly along it at the patch's centroid and
+    A = |S n| A~ its area in r. ValueError (naming ``scheme``) for a 1D cloud, a boundary
+    particle off the box (or the domain's boundary) or an empty cell.
     """
     cloud = geometry.cloud
     pts = cloud.points
@@ -95,24 +97,45 @@ def tessellate(
     tensors = mobility.evaluate(pts)
     if frame is None:
         metric = metric_transform(tensors) if in_metric else np.eye(d)
-        lo, hi, on_low, on_high = box_faces(pts)
+        anisotropy = metric_anisotropy(tensors) if in_metric else 1.0
     else:
-        metric = frame.metric
-        lo, hi, on_low, on_high = box_faces(pts, frame.lower, frame.upper)
+        metric, anisotropy = frame.metric, frame.anisotropy
     y = pts @ metric
-    check_box(cloud.boundary, on_low | on_high, pts)
     spacing = cloud.spacing * float(np.linalg.norm(metric, 2))
-    cells = clipped_cells(
-        pts,
-        y,
-        metric,
-        (lo, hi, on_low, on_high),
-        cloud.boundary,
-        spacing,
-        (metric_anisotropy(tensors) if in_metric else 1.0) if frame is None else frame.anisotropy,
-        frame is None or frame.lattice,
-        progress,
-    )
+    domain = cloud.domain
+    incidence = None
+    if domain is not None and not domain.is_box:
+        cells, incidence = domain_cells(
+            pts,
+            y,
+            metric,
+            domain,
+            cloud.boundary,
+            cloud.spacing,
+            spacing,
+            anisotropy,
+            progress,
+            scheme,
+        )
+    else:
+        if frame is not None:
+            lo, hi, on_low, on_high = box_faces(pts, frame.lower, frame.upper)
+        elif domain is not None:
+            lo, hi, on_low, on_high = box_faces(pts, domain.lower, domain.upper)
+        else:
+            lo, hi, on_low, on_high = box_faces(pts)
+        check_box(cloud.boundary, on_low | on_high, pts)
+        cells = clipped_cells(
+            pts,
+            y,
+            metric,
+            (lo, hi, on_low, on_high),
+            cloud.boundary,
+            spacing,
+            anisotropy,
+            frame is None or frame.lattice,
+            progress,
+        )
     a, b, patches = cells.a, cells.b, cells.patches
     gap = y[b] - y[a]
     length = np.linalg.norm(gap, axis=1)
@@ -123,19 +146,39 @@ def tessellate(
     foot_value = np.zeros(len(owner))
     outflow = np.zeros(len(owner))
     dirichlet = kind == DIRICHLET
+    inv = np.linalg.inv(metric)
     if dirichlet.any():
         assert boundary is not None
         o = owner[dirichlet]
-        at = (y[o] + height[dirichlet, None] * normal[dirichlet]) @ np.linalg.inv(metric)
-        at = np.clip(at, lo, hi)
-        face = side[dirichlet]
-        at[np.arange(len(o)), face % d] = np.where(face < d, lo[face % d], hi[face % d])
+        at = (y[o] + height[dirichlet, None] * normal[dirichlet]) @ inv
+        if incidence is not None:
+            assert domain is not None
+            # On a plane, the nearest point of its facets; on a curved wall the foot stays on
+            # the tangent plane, where the two-point flux is exact for linear p.
+            if domain.facets is not None:
+                at = domain.closest(at)[0]
+        else:
+            at = np.clip(at, lo, hi)
+            face = side[dirichlet]
+            at[np.arange(len(o)), face % d] = np.where(face < d, lo[face % d], hi[face % d])
         foot[dirichlet] = at
         foot_value[dirichlet] = dirichlet_at(boundary, at)
     flux = kind == FLUX
     if flux.any():
         assert boundary is not None
-        q = neumann_on_faces(boundary, pts, patches.centroid[flux], side[flux], on_low, on_high)
+        if boundary.neumann is None or boundary.neumann_values is None:
+            raise ValueError("boundary: FLUX points need the Neumann particles and neumann_values")
+        nu = normal[flux] @ metric
+        nu /= np.linalg.norm(nu, axis=1)[:, None]
+        q = neumann_on_walls(
+            boundary.neumann,
+            np.asarray(boundary.neumann_values, dtype=np.float64),
+            pts,
+            patches.centroid[flux],
+            nu,
+            side[flux],
+            box_incidence(on_low, on_high) if incidence is None else incidence,
+        )
         outflow[flux] = q * patches.area[flux] * np.linalg.norm(normal[flux] @ metric, axis=1)
     # Each cell is the union of the pyramids on its faces with apex at the particle, height
     # |y_IJ| / 2 (delta for a patch, whose pyramid is the owner's alone).
@@ -159,7 +202,6 @@ def tessellate(
         y=y,
         metric=metric,
         tensors=tensors,
-        box=(lo, hi, on_low, on_high),
         cells=cells,
         length=length,
         unit=unit,
