@@ -101,6 +101,21 @@ def test_a_nonlinear_scheme_is_refused():
     comm.Free()
 
 
+def test_variable_smoothing_is_refused():
+    # A cloud ten times coarser at one side than at the other takes one smoothing length per
+    # particle (serial only).
+    comm = split(1)
+    if comm is None:
+        return
+    box = anisph.domains.Box((0.0, 0.0), (1.0, 1.0))
+    cloud = anisph.fill(box, lambda x: 0.02 * (1 + 9 * x[:, 0] ** 2), jitter=0.3)
+    with pytest.raises(ValueError, match="serial only"):
+        anisph.parallel.solve(
+            anisph.cases.get_case("seed").problem(cloud), scheme="full-moment", comm=comm
+        )
+    comm.Free()
+
+
 def agreement(name: str, scheme: str, size: int, **options):
     """(max |p - p_serial| / max |p_serial|, the same for the matrix, the solve's info) on the
     world's first ``size`` ranks; None on the others."""
@@ -156,15 +171,6 @@ def test_every_scheme_and_case_equals_serial(scheme, case, size):
 
 
 @pytest.mark.parametrize("size", SIZES)
-def test_mfdm_halo_follows_the_anisotropy(size):
-    found = agreement("strong", "mfdm", size)
-    if found is None:
-        return
-    dp, dA, _, _ = found
-    assert dp < TOL and dA < 1e-12
-
-
-@pytest.mark.parametrize("size", SIZES)
 @pytest.mark.parametrize("scheme", ["voronoi", "mfdm"])
 def test_a_domain_travels_with_the_parts(scheme, size):
     found = agreement("disc", scheme, size)
@@ -172,6 +178,15 @@ def test_a_domain_travels_with_the_parts(scheme, size):
         return
     dp, dA, db, _ = found
     assert dp < TOL and dA < 1e-12 and db < 1e-12
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_mfdm_halo_follows_the_anisotropy(size):
+    found = agreement("strong", "mfdm", size)
+    if found is None:
+        return
+    dp, dA, _, _ = found
+    assert dp < TOL and dA < 1e-12
 
 
 @pytest.mark.parametrize("size", SIZES)

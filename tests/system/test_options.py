@@ -63,6 +63,7 @@ def test_they_are_frozen_and_their_options_read_only():
         "gradient": "quadratic",
         "flux": "quadratic",
         "neumann_rows": "quadratic",  # the rows in effect: the gradient's, none being given
+        "smoothing": "auto",
         "options": {"mean": "arithmetic"},
     }
 

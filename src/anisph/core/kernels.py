@@ -59,17 +59,18 @@ class Kernel(ABC):
     @abstractmethod
     def _shape_dz_over_z(self, z: NDArray[np.float64]) -> NDArray[np.float64]: ...
 
-    def value(self, r: ArrayLike, h: float) -> NDArray[np.float64]:
-        """Kernel value: W(r, h) = sigma_d / h^d f(r / h), zero for r >= 2h."""
+    def value(self, r: ArrayLike, h: float | ArrayLike) -> NDArray[np.float64]:
+        """Kernel value: W(r, h) = sigma_d / h^d f(r / h), zero for r >= 2h (``h`` a number, or
+        one per entry of ``r``: a pair's own smoothing length)."""
         h = _check_h(h)
         return _evaluate(self._shape, r, h, self.sigma / h**self.dim)
 
-    def dwdr(self, r: ArrayLike, h: float) -> NDArray[np.float64]:
+    def dwdr(self, r: ArrayLike, h: float | ArrayLike) -> NDArray[np.float64]:
         """Radial derivative: dW/dr = sigma_d / h^(d+1) f'(r / h) (<= 0)."""
         h = _check_h(h)
         return _evaluate(self._shape_dz, r, h, self.sigma / h ** (self.dim + 1))
 
-    def gradient_factor(self, r: ArrayLike, h: float) -> NDArray[np.float64]:
+    def gradient_factor(self, r: ArrayLike, h: float | ArrayLike) -> NDArray[np.float64]:
         """Pair factor F(r) = -W'(r) / r >= 0, finite at r -> 0, so that grad_I W_IJ = F x_IJ."""
         h = _check_h(h)
         return _evaluate(self._shape_dz_over_z, r, h, -self.sigma / h ** (self.dim + 2))
@@ -78,25 +79,36 @@ class Kernel(ABC):
 def _evaluate(
     shape: Callable[[NDArray[np.float64]], NDArray[np.float64]],
     r: ArrayLike,
-    h: float,
-    scale: float,
+    h: float | NDArray[np.float64],
+    scale: float | NDArray[np.float64],
 ) -> NDArray[np.float64]:
     """scale * shape(r / h); a long 1-D r block by block (block temporaries are recycled,
-    pair-list-sized ones cost fresh pages)."""
+    pair-list-sized ones cost fresh pages). ``h`` and ``scale`` are numbers or arrays shaped
+    like ``r``."""
     r = np.asarray(r, dtype=np.float64)
+    if isinstance(h, np.ndarray) and h.shape != r.shape:
+        raise ValueError(f"h must be a number or have the shape of r {r.shape}, got {h.shape}")
     if r.ndim != 1 or r.size <= BLOCK:
         return scale * shape(r / h)
     out = np.empty_like(r)
+    per_entry = isinstance(h, np.ndarray)
     for blk in pair_blocks(r.size):
-        np.multiply(shape(r[blk] / h), scale, out=out[blk])
+        hb = h[blk] if per_entry else h
+        sb = scale[blk] if per_entry else scale
+        np.multiply(shape(r[blk] / hb), sb, out=out[blk])
     return out
 
 
-def _check_h(h: float) -> float:
-    h = float(h)
-    if not (h > 0.0 and math.isfinite(h)):
-        raise ValueError(f"h (smoothing length) must be positive and finite, got {h}")
-    return h
+def _check_h(h: float | ArrayLike) -> float | NDArray[np.float64]:
+    if np.ndim(h) == 0:
+        value = float(h)  # type: ignore[arg-type]
+        if not (value > 0.0 and math.isfinite(value)):
+            raise ValueError(f"h (smoothing length) must be positive and finite, got {value}")
+        return value
+    arr = np.asarray(h, dtype=np.float64)
+    if not (np.isfinite(arr).all() and (arr > 0.0).all()):
+        raise ValueError("h (smoothing length) must be positive and finite everywhere")
+    return arr
 
 
 # The shape functions below are the only place the kernel formulas are written: the Kernel classes

@@ -258,3 +258,56 @@ def neighbour_pairs(points: ArrayLike, radius: float) -> Pairs:
         a, b = sorted(coincident)
         raise ValueError(f"points: particles {a} and {b} coincide at {pts[a].tolist()}")
     return pairs
+
+
+def variable_pairs(points: ArrayLike, radii: ArrayLike) -> Pairs:
+    """All ordered pairs (I, J), I != J, with |r_J - r_I| < (R_I + R_J) / 2, sorted by I: the
+    pairs of a cloud whose particles have supports of their own (R_I = 2 h_I), symmetric.
+
+    Such a pair lies within max(R_I, R_J) of both ends, so the ball query of its end with the
+    larger radius finds it (``cKDTree.query_ball_point`` with one radius per particle).
+    ``Pairs.radius`` is the largest R_I.
+
+    Parameters
+    ----------
+    points : (N, d) array
+    radii : (N,) positive finite radii R_I
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[0] == 0:
+        raise ValueError(f"points must be a non-empty (N, d) array, got shape {pts.shape}")
+    n = len(pts)
+    rad = np.asarray(radii, dtype=np.float64)
+    if rad.shape != (n,) or not (np.isfinite(rad).all() and (rad > 0).all()):
+        raise ValueError(f"radii must be ({n},) positive finite radii, got shape {rad.shape}")
+    balls = cKDTree(pts).query_ball_point(pts, rad, return_sorted=False)
+    counts = np.fromiter((len(b) for b in balls), dtype=np.int64, count=n)
+    work = np.int64 if 2 * int(counts.sum()) >= np.iinfo(INDEX_DTYPE).max else INDEX_DTYPE
+    first = np.repeat(np.arange(n, dtype=work), counts)
+    other = np.concatenate([np.asarray(b, dtype=work) for b in balls]) if n else first
+    del balls
+    lo, hi = np.minimum(first, other), np.maximum(first, other)
+    key = np.unique(lo.astype(np.int64) * n + hi)
+    key = key[key // n != key % n]
+    a, b = (key // n).astype(work), (key % n).astype(work)
+    gap = pts[b] - pts[a]
+    r = np.sqrt(np.einsum("pk,pk->p", gap, gap))
+    keep = r < 0.5 * (rad[a] + rad[b])
+    half = np.column_stack([a[keep], b[keep]])
+    if len(half) and r[keep].min() == 0.0:
+        k = int(np.argmin(r[keep]))
+        raise ValueError(
+            f"points: particles {int(half[k, 0])} and {int(half[k, 1])} coincide at "
+            f"{pts[half[k, 0]].tolist()}"
+        )
+    i, j, indptr, xt, r = _symmetric_pairs(half, pts, np.inf, work)
+    index_dtype = np.int64 if n >= np.iinfo(INDEX_DTYPE).max else INDEX_DTYPE
+    return Pairs(
+        j.astype(index_dtype, copy=False),
+        indptr,
+        pts,
+        float(rad.max()),
+        i=i.astype(index_dtype, copy=False),
+        x=xt.T,
+        r=r,
+    )

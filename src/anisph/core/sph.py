@@ -30,7 +30,8 @@ from .compiled.gradients import gradient_csr
 from .compiled.inverses import small_inverse
 from .compiled.shapes import kernel_code
 from .kernels import DEFAULT_KERNEL, Kernel, get_kernel
-from .neighbours import Pairs, neighbour_pairs
+from .neighbours import Pairs, neighbour_pairs, variable_pairs
+from .smoothing import check_smoothing, local_spacing
 from .tensors import pair_tensor_products
 
 RCOND_MIN = 1e-8
@@ -114,6 +115,11 @@ class Geometry:
         the corrected SPH gradient V_J C_I^{-T} g_IJ of the talk, exact for linear p, or the
         least-squares fit of gradient and Hessian (:attr:`least_squares_gradient_weights`), exact
         for quadratic p, which keeps the correction terms consistent next to a truncated support.
+    smoothing : "uniform" (default) or "variable" (:mod:`anisph.core.smoothing`)
+        One smoothing length h = eta dx, or one per particle, h_I = eta s_I from its local
+        spacing (:attr:`h_particles`), each pair's kernel at h_IJ = (h_I + h_J) / 2 and the pairs
+        those with r_IJ < 2 h_IJ; ``h`` is then the largest h_I. The compiled pair kernels
+        take one h: variable lengths run on the numpy paths.
     """
 
     def __init__(
@@ -122,6 +128,7 @@ class Geometry:
         eta: float = DEFAULT_ETA,
         kernel: str | Kernel = DEFAULT_KERNEL,
         gradient: str = DEFAULT_GRADIENT,
+        smoothing: str = "uniform",
     ) -> None:
         if not isinstance(cloud, ParticleCloud):
             raise TypeError(f"cloud must be a ParticleCloud, got {type(cloud).__name__}")
@@ -130,14 +137,23 @@ class Geometry:
         self.cloud = cloud
         self.eta = _check_eta(eta)
         self.kernel = get_kernel(kernel, cloud.dim)
-        self.h = self.eta * cloud.spacing
+        if check_smoothing(smoothing) == "auto":
+            raise ValueError("smoothing: a Geometry takes 'uniform' or 'variable' (resolve 'auto')")
+        self.smoothing = smoothing
+        self.h_particles: NDArray[np.float64] | None = None
+        if smoothing == "variable":
+            self.h_particles = self.eta * local_spacing(cloud)
+            self.h_particles.flags.writeable = False
+            self.h = float(self.h_particles.max())
+        else:
+            self.h = self.eta * cloud.spacing
         self.gradient_method = gradient
 
     def __repr__(self) -> str:
         return (
             f"Geometry(n={self.cloud.n}, dim={self.dim}, eta={self.eta}, "
             f"kernel={self.kernel.name}, "
-            f"gradient={self.gradient_method})"
+            f"gradient={self.gradient_method}, smoothing={self.smoothing})"
         )
 
     @property
@@ -165,7 +181,7 @@ class Geometry:
         nor W, F are stored).
         """
         code = kernel_code(self.kernel)
-        if code is None:
+        if code is None or self.h_particles is not None:
             return None
         sigma, d = self.kernel.sigma, self.dim
         return code, sigma / self.h**d, -sigma / self.h ** (d + 2)
@@ -180,8 +196,32 @@ class Geometry:
 
     @cached_property
     def pairs(self) -> Pairs:
-        """Ordered neighbour pairs with r_IJ < 2h."""
+        """Ordered neighbour pairs with r_IJ < 2h (2 h_IJ with variable smoothing lengths)."""
+        if self.h_particles is not None:
+            return variable_pairs(self.cloud.points, self.kernel.support * self.h_particles)
         return neighbour_pairs(self.cloud.points, self.kernel.support * self.h)
+
+    @cached_property
+    def h_pairs(self) -> float | NDArray[np.float64]:
+        """h_IJ = (h_I + h_J) / 2 per pair, (P,); h itself with one smoothing length."""
+        if self.h_particles is None:
+            return self.h
+        hp = self.h_particles
+        return 0.5 * (hp[self.pairs.i] + hp[self.pairs.j])
+
+    @property
+    def _w0(self) -> float | NDArray[np.float64]:
+        """W(0, h_I): the particle's own term of the SPH sums."""
+        if self.h_particles is None:
+            return float(self.kernel.value(0.0, self.h))
+        return self.kernel.value(np.zeros(self.n), self.h_particles)
+
+    @property
+    def _h_rows(self) -> float | NDArray[np.float64]:
+        """h_I of each pair's row (the length that scales the least-squares offsets)."""
+        if self.h_particles is None:
+            return self.h
+        return self.h_particles[self.pairs.i]
 
     @cached_property
     def pattern(self) -> StencilPattern:
@@ -191,12 +231,12 @@ class Geometry:
     @cached_property
     def w(self) -> NDArray[np.float64]:
         """Kernel value W_IJ per pair."""
-        return self.kernel.value(self.pairs.r, self.h)
+        return self.kernel.value(self.pairs.r, self.h_pairs)
 
     @cached_property
     def f(self) -> NDArray[np.float64]:
         """F_IJ = -W'(r_IJ) / r_IJ >= 0 per pair."""
-        return self.kernel.gradient_factor(self.pairs.r, self.h)
+        return self.kernel.gradient_factor(self.pairs.r, self.h_pairs)
 
     @property
     def vj(self) -> NDArray[np.float64]:
@@ -218,13 +258,12 @@ class Geometry:
 
     def shepard(self) -> NDArray[np.float64]:
         """Shepard sum S_I = sum_J V_J W_IJ, J = I included (1 in the continuum interior)."""
-        w0 = float(self.kernel.value(0.0, self.h))
-        return row_sums(self.pairs, self.times_vj(self.w)) + self.cloud.volumes * w0
+        return row_sums(self.pairs, self.times_vj(self.w)) + self.cloud.volumes * self._w0
 
     def interpolate(self, values: ArrayLike) -> NDArray[np.float64]:
         """SPH interpolation <A>_I = sum_J A_J W_IJ V_J, J = I included (talk eq. 3)."""
         a = self._per_particle(values, "values")
-        w0 = float(self.kernel.value(0.0, self.h))
+        w0 = self._w0
         pair = self.times_vj(self.w).reshape((-1,) + (1,) * (a.ndim - 1)) * a[self.pairs.j]
         self_term = (self.cloud.volumes * w0).reshape((-1,) + (1,) * (a.ndim - 1)) * a
         return row_sums(self.pairs, pair) + self_term
@@ -324,7 +363,8 @@ class Geometry:
             )
         else:
             omega = self.times_vj(self.w)
-            s = pairs.x / self.h
+            h_rows = self._h_rows
+            s = pairs.x / (h_rows[:, None] if isinstance(h_rows, np.ndarray) else h_rows)
             phi = [s[:, a] for a in range(d)] + [
                 s[:, a] * s[:, b] for a in range(d) for b in range(a, d)
             ]
@@ -365,7 +405,7 @@ class Geometry:
         # Block by block: block-sized temporaries are recycled, P-sized ones cost fresh pages.
         for blk in pair_blocks(len(pairs)):
             ib = pairs.i[blk]
-            scale = omega[blk] / self.h
+            scale = omega[blk] / (h_rows[blk] if isinstance(h_rows, np.ndarray) else h_rows)
             for a in range(d):
                 acc = rows[a][0][ib] * phi[0][blk]
                 for m in range(1, k):

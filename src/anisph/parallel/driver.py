@@ -41,6 +41,7 @@ from ..core.exceptions import AnisphWarning
 from ..core.kernels import Kernel
 from ..core.neighbours import Pairs
 from ..core.progress import Reporter, reporter
+from ..core.smoothing import VARIABLE_REACH, widest_spacing
 from ..core.sph import Geometry
 from ..operators import AUTO, get_scheme
 from ..operators.auto import Medium, decide
@@ -237,6 +238,19 @@ def solve(
             cloud = cloud.with_shepard_volumes(eta_v, kernel_v)
         volumes = cloud.volumes
         ranks.add("volumes", np.ascontiguousarray(volumes[ranks.owned_rows]))
+    # One smoothing length or one per particle, decided on the whole cloud.
+    inner = ~owned["boundary"]
+    widest = widest_spacing(owned["volumes"], owned["boundary"], part.spacing, d)
+    widest = float(comm.allreduce(widest if inner.any() else 0.0, op=mpi().MAX))
+    smoothing = disc.smoothing
+    if smoothing == "auto":
+        smoothing = "variable" if widest > VARIABLE_REACH * disc.eta else "uniform"
+    if smoothing == "variable":
+        raise ValueError(
+            "smoothing: variable smoothing lengths are serial only (their pairs reach from each "
+            "end's own support); solve with anisph.solve, or pass smoothing='uniform'"
+        )
+    disc = dataclasses.replace(disc, smoothing=smoothing)
     chosen = None
     if disc.scheme == AUTO:
         ranks.grow(physical(pairs_reach))

@@ -132,6 +132,7 @@ def solve(
     flux: str | None = None,
     gradient: str | None = None,
     neumann_rows: str | None = None,
+    smoothing: str | None = None,
     krylov: str | None = None,
     geometry: Geometry | None = None,
     neumann_tol: float | None = None,
@@ -144,7 +145,8 @@ def solve(
     """Solve -div(M grad p) = g: assemble L_h, put the boundary rows around it, solve A p = b, then
     u_h = -M <grad p_h>.
 
-    The discretisation (scheme, eta, kernel, gradient, flux, neumann_rows, scheme options) and the
+    The discretisation (scheme, eta, kernel, gradient, flux, neumann_rows, smoothing, scheme
+    options) and the
     solver options (solver, tol, maxiter, krylov, matrix_free, neumann_tol) come as the dataclasses
     ``discretisation`` and ``solver_options`` or as keywords; a keyword left at None takes the
     dataclass's value (by default those of :class:`~anisph.system.options.Discretisation` and
@@ -176,9 +178,13 @@ def solve(
         positive stencils; :mod:`anisph.system.neumann`) or "conservative" (cell balances);
         None (default): the scheme's own (``capabilities.default_neumann_rows``) where it names
         them, else ``gradient``
+    smoothing : "auto" (default), "uniform" or "variable": one smoothing length, or one per
+        particle from its local spacing (:mod:`anisph.core.smoothing`; "auto" takes variable
+        lengths where one would leave a strongly graded cloud's coarsest particles without
+        neighbours)
     krylov : "gmres" (default) or "bicgstab"
     geometry : a ready Geometry of ``problem.cloud``, to share pairs and gradients across solves; it
-        fixes eta, kernel and gradient (a contradicting value raises ValueError)
+        fixes eta, kernel, gradient and smoothing (a contradicting value raises ValueError)
     neumann_tol : largest relative imbalance accepted for pure Neumann data (default 0.05)
     matrix_free : True, False or None
         Apply the operator without assembling it
@@ -210,6 +216,7 @@ def solve(
             flux=flux,
             gradient=gradient,
             neumann_rows=neumann_rows,
+            smoothing=smoothing,
             krylov=krylov,
             geometry=geometry,
             neumann_tol=neumann_tol,
@@ -231,6 +238,7 @@ def solve(
             gradient=gradient,
             flux=flux,
             neumann_rows=neumann_rows,
+            smoothing=smoothing,
             options=scheme_options or None,
         ),
         dict(
@@ -317,6 +325,7 @@ def solve(
         "matrix_free": unassembled,
         "flux_method": flux,
         "gradient": geometry.gradient_method,
+        "smoothing": geometry.smoothing,
         "compiled": compiled.enabled(),
     }
     # The scheme's diagnostics join info without overriding the system's own keys (its nnz is L's).

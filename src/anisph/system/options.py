@@ -20,6 +20,7 @@ import numpy as np
 
 from ..core.cloud import DEFAULT_ETA, ParticleCloud
 from ..core.kernels import DEFAULT_KERNEL, KERNELS, Kernel, get_kernel
+from ..core.smoothing import DEFAULT_SMOOTHING, check_smoothing, resolve
 from ..core.sph import DEFAULT_GRADIENT, GRADIENTS, Geometry
 from ..operators import AUTO, DEFAULT_SCHEME, SCHEMES, check_name, get_scheme
 from ..operators.base import FLUXES, NEUMANN_ROWS
@@ -52,6 +53,10 @@ class Discretisation:
     eta : h / dx, the smoothing length in units of the spacing (support radius 2h; default
         :data:`anisph.core.cloud.DEFAULT_ETA`)
     kernel : "cubic" (default), "wendland" or a :class:`~anisph.core.kernels.Kernel`
+    smoothing : "auto" (default), "uniform" or "variable" (:mod:`anisph.core.smoothing`): one
+        smoothing length h = eta dx, or one per particle from its local spacing; "auto" takes
+        variable lengths where one would leave a strongly graded cloud's coarsest particles
+        without neighbours (:func:`anisph.core.smoothing.resolve`)
     gradient : the <grad p> of the scheme's correction terms, "quadratic" (default,
         :data:`anisph.core.sph.DEFAULT_GRADIENT`) or "sph"
     flux : the flux reconstruction: u = -M <grad p> with the gradient "quadratic" or "sph", or
@@ -71,6 +76,7 @@ class Discretisation:
     kernel: str | Kernel = DEFAULT_KERNEL
     gradient: str = DEFAULT_GRADIENT
     flux: str | None = None
+    smoothing: str = DEFAULT_SMOOTHING
     neumann_rows: str | None = None
     options: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
@@ -94,6 +100,7 @@ class Discretisation:
             raise ValueError(
                 f"gradient must be one of {', '.join(GRADIENTS)}, got {self.gradient!r}"
             )
+        check_smoothing(self.smoothing)
         if self.flux is not None and self.flux not in FLUXES:
             raise ValueError(f"flux must be one of {', '.join(FLUXES)}, got {self.flux!r}")
         if self.neumann_rows is not None and self.neumann_rows not in NEUMANN_ROWS:
@@ -149,9 +156,11 @@ class Discretisation:
         return self.gradient if own is None else own
 
     def geometry(self, cloud: ParticleCloud) -> Geometry:
-        """The :class:`Geometry` of ``cloud`` this discretisation needs (pairs at 2h, its kernel
-        and gradient)."""
-        return Geometry(cloud, self.eta, self.kernel, self.gradient)
+        """The :class:`Geometry` of ``cloud`` this discretisation needs (pairs at 2h, its kernel,
+        gradient and smoothing lengths, "auto" decided on ``cloud``)."""
+        return Geometry(
+            cloud, self.eta, self.kernel, self.gradient, resolve(self.smoothing, cloud, self.eta)
+        )
 
     @classmethod
     def of(cls, geometry: Geometry, **changes: Any) -> Discretisation:
@@ -162,6 +171,7 @@ class Discretisation:
                 "eta": geometry.eta,
                 "kernel": geometry.kernel,
                 "gradient": geometry.gradient_method,
+                "smoothing": geometry.smoothing,
                 **changes,
             }
         )
@@ -179,13 +189,16 @@ class Discretisation:
             "gradient": geometry.gradient_method,
         }
         ours = {"eta": self.eta, "kernel": kernel, "gradient": self.gradient}
+        if self.smoothing != "auto":
+            theirs["smoothing"] = geometry.smoothing
+            ours["smoothing"] = self.smoothing
         for key, value in ours.items():
             if value != theirs[key]:
                 raise ValueError(
                     f"{key}={_show(value)} conflicts with the geometry, built with "
                     f"{key}={_show(theirs[key])}; "
-                    "a geometry fixes eta, kernel and gradient (give them when building it, or "
-                    "leave them out here)"
+                    "a geometry fixes eta, kernel, gradient and smoothing (give them when building "
+                    "it, or leave them out here)"
                 )
 
     def summary(self) -> dict[str, Any]:

@@ -1,0 +1,122 @@
+"""Smoothing lengths per particle (anisph.core.smoothing, Geometry(smoothing="variable")) and the
+pairs of variable supports (anisph.core.neighbours.variable_pairs)."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import anisph
+from anisph.analysis.convergence import fit_rate
+from anisph.core.domains import Box
+from anisph.core.neighbours import variable_pairs
+from anisph.core.smoothing import check_smoothing, local_spacing, resolve
+from anisph.core.sph import Geometry
+
+
+def graded(s0: float, seed: int = 0) -> anisph.ParticleCloud:
+    """The unit square at spacing s0 (1 + 9 x^2): 10 times coarser at x = 1 than at x = 0."""
+    return anisph.fill(Box((0, 0), (1, 1)), lambda x: s0 * (1 + 9 * x[:, 0] ** 2), 0.3, seed)
+
+
+def test_variable_pairs_are_those_of_a_brute_force_search():
+    # Every ordered pair with r < (R_I + R_J) / 2, checked against all N^2 distances.
+    rng = np.random.default_rng(0)
+    pts = rng.random((800, 2))
+    radii = 0.02 + 0.08 * pts[:, 0]
+    pairs = variable_pairs(pts, radii)
+    dist = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    expected = (dist < 0.5 * (radii[:, None] + radii[None])) & ~np.eye(len(pts), dtype=bool)
+    found = np.zeros_like(expected)
+    found[pairs.i, pairs.j] = True
+    assert (found == expected).all()
+    assert (np.diff(pairs.i) >= 0).all()
+    assert np.allclose(pairs.r, dist[pairs.i, pairs.j])
+
+
+def test_variable_pairs_refuse_bad_radii():
+    with pytest.raises(ValueError, match="radii must be"):
+        variable_pairs(np.zeros((3, 2)) + np.arange(3)[:, None], [1.0, -1.0, 1.0])
+
+
+def test_equal_volumes_give_the_uniform_geometry():
+    # Every particle's local spacing is dx when all volumes are dx^d: the variable geometry's
+    # pairs and weights are the uniform one's.
+    base = anisph.jitter(anisph.lattice((21, 21)), 0.3, seed=1)
+    cloud = base.replace(volumes=np.full(base.n, base.spacing**2))
+    uniform = Geometry(cloud, 2.0)
+    variable = Geometry(cloud, 2.0, smoothing="variable")
+    assert np.allclose(variable.h_particles, 2.0 * base.spacing, rtol=1e-12)
+    assert len(variable.pairs) == len(uniform.pairs)
+
+    def by_pair(geo):
+        # The order of the pairs within a row is the search's own.
+        return np.argsort(geo.pairs.i.astype(np.int64) * cloud.n + geo.pairs.j)
+
+    np.testing.assert_allclose(
+        variable.gradient_weights[by_pair(variable)],
+        uniform.gradient_weights[by_pair(uniform)],
+        atol=1e-9,
+    )
+
+
+def test_pair_kernels_are_symmetric_and_sums_exact_for_quadratics():
+    cloud = graded(0.02)
+    geo = Geometry(cloud, 2.0, smoothing="variable")
+    pairs = geo.pairs
+    key = pairs.i.astype(np.int64) * cloud.n + pairs.j
+    order = np.argsort(key)
+    back = order[np.searchsorted(key[order], pairs.j.astype(np.int64) * cloud.n + pairs.i)]
+    np.testing.assert_array_equal(geo.w, geo.w[back])
+    # The least-squares gradient is exact for quadratic p at every particle.
+    x = cloud.points
+    p = 1.0 + x[:, 0] - 2.0 * x[:, 1] + 3.0 * x[:, 0] ** 2 - x[:, 0] * x[:, 1]
+    exact = np.column_stack([1.0 + 6.0 * x[:, 0] - x[:, 1], -2.0 - x[:, 0]])
+    np.testing.assert_allclose(geo.gradient(p), exact, atol=1e-8)
+
+
+def test_local_spacing_follows_the_grading():
+    cloud = graded(0.01)
+    s = local_spacing(cloud)
+    x = cloud.points[:, 0]
+    fine = np.median(s[(x < 0.1) & ~cloud.boundary])
+    coarse = np.median(s[(x > 0.9) & ~cloud.boundary])
+    # s0 (1 + 9 x^2): about 1.05 s0 near x = 0.05, 9.6 s0 near x = 0.95.
+    assert 6.0 < coarse / fine < 12.0
+
+
+def test_auto_keeps_one_length_on_a_jittered_lattice_and_grades_a_graded_cloud():
+    assert resolve("auto", anisph.jitter(anisph.lattice((31, 31)), 0.3), 2.0) == "uniform"
+    assert resolve("auto", graded(0.01), 2.0) == "variable"
+    assert resolve("uniform", graded(0.01), 2.0) == "uniform"
+    with pytest.raises(ValueError, match="smoothing must be one of"):
+        check_smoothing("adaptive")
+    with pytest.raises(ValueError, match="resolve 'auto'"):
+        Geometry(graded(0.05), 2.0, smoothing="auto")
+
+
+def test_graded_cloud_converges_where_one_length_fails():
+    case = anisph.cases.get_case("seed")
+    spacings, errors = [], []
+    for s0 in (0.01, 0.005, 0.0025):
+        cloud = graded(s0)
+        problem = case.problem(cloud)
+        with pytest.raises(ValueError, match="degenerate|singular"):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                anisph.solve(problem, scheme="full-moment", smoothing="uniform")
+        solution = anisph.solve(problem, scheme="full-moment")
+        assert solution.info["smoothing"] == "variable"
+        spacings.append(cloud.spacing)
+        errors.append(anisph.errors(solution)["e_p"])
+    assert fit_rate(spacings, errors)[1] >= 1.5
+
+
+def test_a_geometry_fixes_its_smoothing():
+    cloud = graded(0.02)
+    geo = Geometry(cloud, 2.0, smoothing="variable")
+    problem = anisph.cases.get_case("seed").problem(cloud)
+    with pytest.raises(ValueError, match="smoothing='uniform' conflicts with the geometry"):
+        anisph.solve(problem, scheme="full-moment", geometry=geo, smoothing="uniform")
