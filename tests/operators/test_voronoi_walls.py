@@ -226,3 +226,29 @@ def test_a_particle_outside_the_domain_is_refused():
     problem = anisph.Problem(moved, mobility=1.0, source=0.0, dirichlet=lambda x: x[:, 0])
     with pytest.raises(ValueError, match=f"particle {k} .* outside the cloud's domain"):
         anisph.solve(problem, scheme="voronoi")
+
+
+def test_a_cloud_without_a_domain_is_clipped_by_its_boundary_tangents():
+    # The disc's particles with their normals but no domain (as read from a file): the tangent
+    # planes of the boundary particles clip the cells; linear p exact, second order, and the
+    # default keeps a cell scheme for a jump (no brookshaw fallback).
+    g = np.array([1.0, -0.5])
+    spacings, errors = (0.1, 0.05, 0.025), []
+    for s in spacings:
+        cloud = fill(disc((0.0, 0.0), 1.0), s, jitter=0.3, seed=7).replace(domain=None)
+        linear = anisph.Problem(cloud, mobility=N2, source=0.0, dirichlet=lambda x: x @ g)
+        sol = anisph.solve(linear, scheme="voronoi")
+        assert np.abs(sol.pressure - cloud.points @ g).max() < 1e-8
+        problem = anisph.Problem(cloud, mobility=N2, source=smooth_source, dirichlet=smooth)
+        errors.append(
+            anisph.errors(anisph.solve(problem, scheme="voronoi"), pressure=smooth)["e_p"]
+        )
+    assert rate(spacings, errors) >= 1.8
+
+    def mobility(x):
+        return np.where(x[:, 0] + 0.5 * x[:, 1] > 0.2, 100.0, 1.0)[:, None, None] * np.eye(2)
+
+    jump = anisph.Problem(cloud, mobility=mobility, source=0.0, dirichlet=smooth)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert anisph.solve(jump).info["scheme"] == "voronoi"

@@ -66,9 +66,16 @@ def _disc() -> anisph.Problem:
     return anisph.cases.get_case("seed").problem(cloud)
 
 
+def _tangents() -> anisph.Problem:
+    # The disc's particles and normals without the domain: the boundary's tangent planes.
+    cloud = anisph.fill(anisph.domains.disc((0.5, 0.5), 0.5), 0.07, jitter=0.3, seed=6)
+    return anisph.cases.get_case("seed").problem(cloud.replace(domain=None))
+
+
 CASES = {
     "2d": _seed_2d,
     "disc": _disc,
+    "tangents": _tangents,
     "3d": _seed_3d,
     "neumann": _neumann,
     "layered": _layered,
@@ -172,8 +179,9 @@ def test_every_scheme_and_case_equals_serial(scheme, case, size):
 
 @pytest.mark.parametrize("size", SIZES)
 @pytest.mark.parametrize("scheme", ["voronoi", "mfdm"])
-def test_a_domain_travels_with_the_parts(scheme, size):
-    found = agreement("disc", scheme, size)
+@pytest.mark.parametrize("case", ["disc", "tangents"])
+def test_a_domain_travels_with_the_parts(case, scheme, size):
+    found = agreement(case, scheme, size)
     if found is None:
         return
     dp, dA, db, _ = found

@@ -42,6 +42,7 @@ from .frame import (
     metric_of,
     metric_transform,
 )
+from .voronoi.walls import clipping_domain
 
 ISOTROPY_TOL = 1e-8
 """Largest cond(S M_I S) - 1 for which M counts as a multiple of its mean tensor."""
@@ -209,7 +210,7 @@ def coupling(tensors: NDArray[np.float64]) -> float:
 
 
 def _on_box(cloud: ParticleCloud) -> bool:
-    if cloud.domain is not None:
+    if cloud.domain is not None or clipping_domain(cloud) is not None:
         return True
     _, _, on_low, on_high = box_faces(cloud.points)
     return bool((on_low | on_high).any(axis=1)[cloud.boundary].all())

@@ -28,6 +28,7 @@ from ..core.cells import CellFaces
 from ..core.cloud import ParticleCloud
 from ..core.domains import Domain
 from ..core.tensors import TensorField
+from ..operators.voronoi.walls import clipping_domain
 from ..system.problem import Problem, _check_length, _mask, _subset_values, _values
 from ._mpi import mpi
 
@@ -114,7 +115,7 @@ class Part:
             scale=cloud.scale,
             volume_method=cloud.volume_method,
             cells=cloud.cells,
-            domain=cloud.domain,
+            domain=cloud.domain if cloud.domain is not None else clipping_domain(cloud),
         )
 
     def with_arrays(self, **arrays: NDArray[Any]) -> Part:

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..operators.positive import DIRICHLET, FLUX, BoxBoundary
-from ..operators.voronoi.walls import ON_WALL
+from ..operators.voronoi.walls import ON_WALL, clipping_domain
 from .problem import Problem
 
 BOX_TOLERANCE = 1e-9
@@ -29,8 +29,10 @@ def box_boundary(
     (the stencils then use the particles only). ``box`` (lower, upper) replaces the cloud's own
     bounding box: a part of a cloud (:mod:`anisph.parallel`) takes the whole cloud's.
 
-    A cloud with a domain other than a box (:attr:`~anisph.core.cloud.ParticleCloud.domain`)
-    has its boundary particles on the domain's boundary (within
+    A cloud with a domain other than a box (:attr:`~anisph.core.cloud.ParticleCloud.domain`, or
+    the tangent planes of boundary particles off the box,
+    :func:`~anisph.operators.voronoi.walls.clipping_domain`) has its boundary particles on the
+    domain's boundary (within
     :data:`~anisph.operators.voronoi.walls.ON_WALL` spacings) listed instead, and the domain
     travels with them (its distances and rays' exits).
 
@@ -39,7 +41,7 @@ def box_boundary(
     """
     cloud = problem.cloud
     pts = cloud.points
-    domain = cloud.domain
+    domain = clipping_domain(cloud) if box is None else cloud.domain
     if domain is not None and not domain.is_box:
         lo, hi = domain.lower, domain.upper
         on_box = cloud.boundary & (np.abs(domain.distance(pts)) <= ON_WALL * cloud.spacing)

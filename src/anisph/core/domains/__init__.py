@@ -10,6 +10,8 @@
     :class:`Implicit`, the domain of a signed distance function; :func:`disc`, :func:`ball`
 :mod:`~anisph.core.domains.surface`
     :class:`Surface`, the inside of a closed triangulated surface (3D)
+:mod:`~anisph.core.domains.tangents`
+    :class:`Tangents`, the domain of a cloud's boundary points and their normals
 """
 
 from .base import Domain, Facets, Spacing
@@ -17,5 +19,17 @@ from .box import Box
 from .implicit import Implicit, ball, disc
 from .polygon import Polygon
 from .surface import Surface
+from .tangents import Tangents
 
-__all__ = ["Box", "Domain", "Facets", "Implicit", "Polygon", "Spacing", "Surface", "ball", "disc"]
+__all__ = [
+    "Box",
+    "Domain",
+    "Facets",
+    "Implicit",
+    "Polygon",
+    "Spacing",
+    "Surface",
+    "Tangents",
+    "ball",
+    "disc",
+]

@@ -57,9 +57,9 @@ def check_box(
         k = int(np.flatnonzero(off)[0])
         raise ValueError(
             f"scheme 'voronoi' clips its cells to the cloud's bounding box, but boundary particle "
-            f"{k} at {pts[k].tolist()} is not on it ({int(off.sum())} such particles); use a "
-            "kernel scheme (brookshaw with neumann_rows='conservative' is monotone) for other "
-            "domains"
+            f"{k} at {pts[k].tolist()} is not on it ({int(off.sum())} such particles): give the "
+            "cloud its domain (anisph.fill, ParticleCloud(domain=...)) or its boundary particles' "
+            "outward normals, which clip the cells by their tangent planes"
         )
 
 

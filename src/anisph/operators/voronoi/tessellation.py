@@ -19,7 +19,7 @@ from ..frame import Frame, box_faces, metric_anisotropy, metric_transform
 from ..positive import DIRICHLET, FLUX, BoxBoundary
 from .cells import Cells, check_box, clipped_cells
 from .patches import box_incidence, dirichlet_at, neumann_on_walls, patch_conditions
-from .walls import domain_cells
+from .walls import clipping_domain, domain_cells
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,7 +102,8 @@ def tessellate(
         metric, anisotropy = frame.metric, frame.anisotropy
     y = pts @ metric
     spacing = cloud.spacing * float(np.linalg.norm(metric, 2))
-    domain = cloud.domain
+    # A part of a cloud (a frame) takes the whole cloud's domain, which it carries.
+    domain = clipping_domain(cloud) if frame is None else cloud.domain
     incidence = None
     if domain is not None and not domain.is_box:
         cells, incidence = domain_cells(
@@ -120,8 +121,8 @@ def tessellate(
     else:
         if frame is not None:
             lo, hi, on_low, on_high = box_faces(pts, frame.lower, frame.upper)
-        elif domain is not None:
-            lo, hi, on_low, on_high = box_faces(pts, domain.lower, domain.upper)
+        elif cloud.domain is not None:
+            lo, hi, on_low, on_high = box_faces(pts, cloud.domain.lower, cloud.domain.upper)
         else:
             lo, hi, on_low, on_high = box_faces(pts)
         check_box(cloud.boundary, on_low | on_high, pts)

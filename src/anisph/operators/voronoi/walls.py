@@ -23,8 +23,10 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.spatial import Delaunay, cKDTree
 
-from ...core.domains import Domain, Facets
+from ...core.cloud import ParticleCloud
+from ...core.domains import Domain, Facets, Tangents
 from ...core.progress import Reporter
+from ..frame import box_faces
 from .cells import (
     AREA_FLOOR,
     JOGGLE,
@@ -48,6 +50,23 @@ by about 1e-7 spacings)."""
 DUPLICATE = 1e-9
 """Images closer than this many spacings are one point (the images of two particles across the
 two walls of a re-entrant corner can coincide)."""
+
+
+def clipping_domain(cloud: ParticleCloud) -> Domain | None:
+    """The domain a cloud's cells are clipped by where it is not the bounding box: the cloud's
+    own (:attr:`ParticleCloud.domain`) unless that is a box; else, where some boundary particle
+    lies off the bounding box and the boundary particles have normals, the tangent planes of the
+    boundary particles (:class:`~anisph.core.domains.tangents.Tangents`); else None (the box)."""
+    domain = cloud.domain
+    if domain is not None:
+        return None if domain.is_box else domain
+    boundary = cloud.boundary
+    if cloud.normals is None or cloud.dim not in (2, 3) or not boundary.any():
+        return None
+    _, _, on_low, on_high = box_faces(cloud.points)
+    if (on_low | on_high).any(axis=1)[boundary].all():
+        return None
+    return Tangents(cloud.points[boundary], cloud.normals[boundary], float(cloud.volumes.sum()))
 
 
 def check_domain(
