@@ -3,6 +3,7 @@ the domain's walls (anisph.operators.voronoi.walls)."""
 
 from __future__ import annotations
 
+import itertools
 import warnings
 
 import numpy as np
@@ -11,7 +12,7 @@ import scipy.sparse as sp
 
 import anisph
 from anisph.analysis.convergence import fit_rate
-from anisph.core.domains import Polygon, ball, disc
+from anisph.core.domains import Polygon, Surface, ball, disc
 from anisph.core.fill import fill
 from anisph.operators.voronoi.patches import neumann_on_walls
 from anisph.operators.voronoi.tessellation import tessellate
@@ -252,3 +253,23 @@ def test_a_cloud_without_a_domain_is_clipped_by_its_boundary_tangents():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert anisph.solve(jump).info["scheme"] == "voronoi"
+
+
+def test_a_rotated_cube_is_clipped_by_its_facets():
+    # A closed surface whose faces are not the axes' planes: the 3D facets' path (six planes of
+    # twelve triangles); exact for linear p up to the triangulation's joggle, an M-matrix.
+    corners = np.array(list(itertools.product((0.0, 1.0), repeat=3)))
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    triangles = np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))])
+    turn = np.deg2rad(30.0)
+    rotation = np.array(
+        [[np.cos(turn), -np.sin(turn), 0.0], [np.sin(turn), np.cos(turn), 0.0], [0.0, 0.0, 1.0]]
+    )
+    domain = Surface(corners @ rotation.T, triangles)
+    assert not domain.is_box and domain.facets.count == 6
+    g = np.array([1.0, 0.5, -0.3])
+    cloud = fill(domain, 0.15, jitter=0.3, seed=8)
+    problem = anisph.Problem(cloud, mobility=N3, source=0.0, dirichlet=lambda x: x @ g)
+    sol = anisph.solve(problem, scheme="voronoi")
+    assert np.abs(sol.pressure - cloud.points @ g).max() < 1e-6
+    assert anisph.monotonicity.certificate(sol.matrix).is_m_matrix
