@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 import anisph
 from anisph.system import solvers
@@ -123,3 +124,42 @@ def test_filtered_matrix_lumps_weak_couplings_and_keeps_row_sums():
     )
     np.testing.assert_allclose(F, expected, atol=1e-15)
     np.testing.assert_allclose(F.sum(axis=1), A.toarray().sum(axis=1), atol=1e-15)
+
+
+def test_gmres_stops_where_a_restart_cycle_stalls():
+    # GMRES(m) makes no progress on the cyclic shift of n > m unknowns from b = e_1 (its Krylov
+    # space of dimension m misses the solution): one cycle, then the stall is reported instead
+    # of iterating to maxiter.
+    n = 3 * solvers.RESTART
+    shift = sp.csr_matrix((np.ones(n), (np.arange(n), (np.arange(n) + 1) % n)), shape=(n, n))
+    b = np.zeros(n)
+    b[0] = 1.0
+    identity = spla.LinearOperator((n, n), matvec=lambda v: v)
+    history: list[float] = []
+    x, stalled = solvers._krylov(shift, b, identity, 1e-8, 500, "gmres", history.append)
+    assert stalled and len(history) == solvers.RESTART
+    assert np.linalg.norm(b - shift @ x) == pytest.approx(1.0)
+
+
+def test_a_converged_cycle_is_not_iterated_to_round_off():
+    # The true residual decides after every restart cycle: a well-preconditioned solve stops
+    # within its first cycle even at a tolerance near round-off.
+    case = anisph.cases.get_case("seed")
+    seed = anisph.solve(case.problem(anisph.jitter(anisph.lattice((61, 61)), 0.3)), tol=1e-8)
+    A, b = seed.matrix, seed.rhs
+    x, info = solve_linear(A, b, solver="amg", tol=1e-12)
+    assert info["residual"] <= 1e-12 and not info["stalled"]
+    assert info["iterations"] < solvers.RESTART
+
+
+def test_gmres_keeps_restarting_while_each_cycle_makes_progress():
+    # Eigenvalues spread over four decades: GMRES(50) without a preconditioner needs several
+    # cycles, each cutting the true residual well below STALL of the last; none is a stall.
+    n = 2000
+    A = sp.diags(np.logspace(0, 4, n)).tocsr()
+    b = np.ones(n)
+    identity = spla.LinearOperator((n, n), matvec=lambda v: v)
+    history: list[float] = []
+    x, stalled = solvers._krylov(A, b, identity, 1e-8, 5000, "gmres", history.append)
+    assert not stalled and len(history) > 2 * solvers.RESTART
+    assert np.linalg.norm(b - A @ x) / np.linalg.norm(b) <= 1e-9

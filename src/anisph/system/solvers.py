@@ -8,6 +8,9 @@
   hierarchy is built on.
 - ``"auto"``: direct while nnz(A) <= :data:`DIRECT_MAX_NNZ`, AMG-Krylov above.
 
+GMRES runs its restart cycles one at a time and checks the true residual after each: it stops at
+0.1 ``tol``, or where a cycle leaves the residual above :data:`STALL` of the previous one's
+(round-off, or a preconditioner that no longer helps), and says so (``info["stalled"]``).
 Every solve computes ||b - A x|| / ||b|| afterwards; above ``tol`` it raises
 :class:`~anisph.core.exceptions.SolverError` with the residual history, never returns silently.
 """
@@ -165,9 +168,15 @@ def solve_linear(
     info["residual_floor"] = floor
     if not residual <= max(tol, floor):
         history = info["residuals"] + [residual]
+        stalled = (
+            f" (stalled: a restart cycle of {RESTART} left the true residual above {STALL:g} of "
+            "the previous cycle's)"
+            if info.get("stalled")
+            else ""
+        )
         raise SolverError(
             f"{info['solver']} solve did not reach tol={tol:g}: true relative residual "
-            f"{residual:.3g} after {info['iterations']} iterations. "
+            f"{residual:.3g} after {info['iterations']} iterations{stalled}. "
             + failure_advice(residual, direct=info["solver"] == "direct"),
             residuals=history,
             solver=info["solver"],
@@ -347,12 +356,13 @@ def _amg(
     M = ml.aspreconditioner(cycle=AMG_CYCLE)
     threads = contextlib.nullcontext() if sp.issparse(A) else compiled.exclusive_threads()
     with threads:
-        x = _krylov(A, b, M, tol, maxit, krylov, record)
+        x, stalled = _krylov(A, b, M, tol, maxit, krylov, record)
     t2 = time.perf_counter()
     return x, {
         "solver": f"amg-{krylov}",
         "iterations": len(history),
         "residuals": history,
+        "stalled": stalled,
         "setup_time": t1 - t0,
         "solve_time": t2 - t1,
         "levels": len(ml.levels),
@@ -360,6 +370,14 @@ def _amg(
         "operator_complexity": float(ml.operator_complexity()),
     }
 
+
+RESTART = 50
+"""GMRES restart length (50 vectors of N floats: 400 MB at 1e6 unknowns)."""
+
+STALL = 0.9
+"""A GMRES restart cycle that leaves the true residual above this fraction of the previous
+cycle's has stalled (round-off of A x, or a preconditioner that no longer helps): the iteration
+stops there and the true-residual check of :func:`solve_linear` decides."""
 
 SYMMETRY_TOL = 1e-10
 """Largest |K - K^T| relative to max |K| for the reduced system of :func:`solve_linear` to count
@@ -399,30 +417,59 @@ def _krylov(
     maxit: int,
     krylov: str,
     record: Callable[[float], None],
-) -> NDArray[np.float64]:
+) -> tuple[NDArray[np.float64], bool]:
+    """x and whether the iteration stalled (GMRES: a restart cycle that left the true residual
+    above :data:`STALL` of the previous cycle's)."""
     # Krylov's own stopping test uses the preconditioned (GMRES) or recursive (BiCGSTAB) residual;
     # iterate a little past tol and let the true-residual check decide.
-    if krylov == "gmres":
-        restart = min(50, maxit)
-        x, _ = spla.gmres(
-            A,
-            b,
-            M=M,
-            rtol=0.1 * tol,
-            atol=0.0,
-            restart=restart,
-            maxiter=-(-maxit // restart),
-            callback=record,
-            callback_type="pr_norm",
-        )
-        return x
     bnorm = float(np.linalg.norm(b))
+    if krylov == "gmres":
+        # Restart cycles one at a time, each judged by the true residual: at 1e6 particles the
+        # preconditioned residual of the second cycle after a converged first one sits at the
+        # round-off of A x, and GMRES(50) iterated there ten times as long as the solve took.
+        count = [0]
+
+        def counted(residual: float) -> None:
+            count[0] += 1
+            record(residual)
+
+        x = np.zeros_like(b)
+        last, target = 1.0, 0.1 * tol
+        while count[0] < maxit:
+            start, cycle = count[0], min(RESTART, maxit - count[0])
+            x, _ = spla.gmres(
+                A,
+                b,
+                x0=x,
+                M=M,
+                rtol=target,
+                atol=0.0,
+                restart=cycle,
+                maxiter=1,
+                callback=counted,
+                callback_type="pr_norm",
+            )
+            true = float(np.linalg.norm(b - A @ x)) / bnorm
+            if true <= 0.1 * tol:
+                break
+            used = count[0] - start
+            if used:
+                if true > STALL * last:
+                    return x, True
+                last = true
+            if used < cycle:
+                # The preconditioned residual met the target and the true one did not: ask the
+                # next cycle for that much more (scipy's own restarts adapt the same way).
+                target *= 0.1 * tol / true
+                if target < float(np.finfo(np.float64).eps):
+                    return x, True
+        return x, False
 
     def residual(xk: NDArray[np.float64]) -> None:
         record(float(np.linalg.norm(b - A @ xk)) / bnorm)
 
     if krylov == "cg":
         x, _ = spla.cg(A, b, M=M, rtol=0.1 * tol, atol=0.0, maxiter=maxit, callback=residual)
-        return x
+        return x, False
     x, _ = spla.bicgstab(A, b, M=M, rtol=0.1 * tol, atol=0.0, maxiter=maxit, callback=residual)
-    return x
+    return x, False
