@@ -236,9 +236,14 @@ def test_one_geometry_per_level_serves_every_case_and_scheme(monkeypatch):
 
     monkeypatch.setattr(anisph.Discretisation, "geometry", counting)
     results = convergence_studies(
-        [SEED_D, SEED_N], ["lukyanov-vuik", "full-moment"], "weak", (8, 12)
+        [SEED_D, SEED_N], ["lukyanov-vuik", "full-moment"], "weak", (8, 12), eta=2.0
     )
     assert len(built) == 2
+    # Each scheme at its own eta (lukyanov-vuik 2, full-moment 1.3): one Geometry per eta.
+    built.clear()
+    own = convergence_studies([SEED_D, SEED_N], ["lukyanov-vuik", "full-moment"], "weak", (8, 12))
+    assert len(built) == 4
+    assert [r.eta for r in own] == [2.0, 1.3, 2.0, 1.3]
     assert [(r.tensor, r.scheme) for r in results] == [
         ("D", "lukyanov-vuik"),
         ("D", "full-moment"),
@@ -263,9 +268,10 @@ def test_result_dict_has_the_api_keys_and_consistent_fits():
         h = [e["h"] for e in d["errors"]]
         errs = [e[f"e_{key}"] for e in d["errors"]]
         assert (d["C"][key], d["rates"][key]) == pytest.approx(fit_rate(h, errs))
-        # support radius 2 eta dx = 4 dx: C_support = C 4^(-alpha), alpha unchanged
+        # support radius 2 eta dx (full-moment's own eta 1.3): C_support = C (2 eta)^(-alpha)
+        assert d["eta"] == 1.3
         assert d["C_support"][key] == pytest.approx(
-            d["C"][key] * 4.0 ** (-d["rates"][key]), rel=1e-10
+            d["C"][key] * 2.6 ** (-d["rates"][key]), rel=1e-10
         )
         assert len(d["successive_rates"][key]) == 2
 

@@ -160,7 +160,7 @@ def test_options_left_out_give_the_librarys_defaults(tmp_path, capsys):
         solution.pressure[free].min(),
         solution.pressure[free].max(),
     )
-    assert data["eta"] == anisph.Discretisation().eta
+    assert data["eta"] == solution.info["eta"]
     report = analyse_case("fvca5-3", 8).report
     for key in ("scheme", "auto", "solver", "umin", "umax", "wrong_sign_fraction", "is_m_matrix"):
         assert data[key] == report[key], key

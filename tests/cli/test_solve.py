@@ -95,7 +95,8 @@ def test_each_example_runs_and_writes_its_three_files(example_runs, case):
         assert summary["scheme"]["auto"]["scheme"] == summary["scheme"]["scheme"]
     else:
         assert summary["discretisation"]["scheme"] == summary["scheme"]["scheme"]
-    assert summary["discretisation"]["eta"] == summary["scheme"]["eta"]
+    # An eta left to the scheme ("auto" before the choice) is None; one in effect is what ran.
+    assert summary["discretisation"]["eta"] in (None, summary["scheme"]["eta"])
     assert summary["solver_options"]["tol"] >= summary["solver"]["residual"]
     assert {"assembly", "solve", "load", "write", "plot"} <= set(summary["timings"])
     if "errors" in summary:

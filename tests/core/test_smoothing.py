@@ -12,7 +12,7 @@ import anisph
 from anisph.analysis.convergence import fit_rate
 from anisph.core.domains import Box
 from anisph.core.neighbours import variable_pairs
-from anisph.core.smoothing import check_smoothing, local_spacing, resolve
+from anisph.core.smoothing import SPACING_NEIGHBOURS, check_smoothing, resolve, smoothing_lengths
 from anisph.core.sph import Geometry
 
 
@@ -77,14 +77,24 @@ def test_pair_kernels_are_symmetric_and_sums_exact_for_quadratics():
     np.testing.assert_allclose(geo.gradient(p), exact, atol=1e-8)
 
 
-def test_local_spacing_follows_the_grading():
+def test_smoothing_lengths_follow_the_grading():
     cloud = graded(0.01)
-    s = local_spacing(cloud)
+    h = smoothing_lengths(cloud, 2.0, 2.0)
     x = cloud.points[:, 0]
-    fine = np.median(s[(x < 0.1) & ~cloud.boundary])
-    coarse = np.median(s[(x > 0.9) & ~cloud.boundary])
+    fine = np.median(h[(x < 0.1) & ~cloud.boundary])
+    coarse = np.median(h[(x > 0.9) & ~cloud.boundary])
     # s0 (1 + 9 x^2): about 1.05 s0 near x = 0.05, 9.6 s0 near x = 0.95.
     assert 6.0 < coarse / fine < 12.0
+
+
+def test_every_support_reaches_the_nearest_neighbours_even_at_small_eta():
+    # eta s_I alone leaves a corner's quarter cell 4 neighbours at eta 1; the floor r_I / support
+    # keeps SPACING_NEIGHBOURS - 1 of them within 2 h_I at any eta.
+    cloud = graded(0.01)
+    h = smoothing_lengths(cloud, 0.5, 2.0)
+    d = np.linalg.norm(cloud.points[:, None, :] - cloud.points[None, :, :], axis=2)
+    inside = (d <= 2.0 * h[:, None] * (1 + 1e-12)).sum(axis=1) - 1
+    assert inside.min() >= SPACING_NEIGHBOURS[2] - 1
 
 
 def test_auto_keeps_one_length_on_a_jittered_lattice_and_grades_a_graded_cloud():

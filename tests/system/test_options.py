@@ -21,12 +21,19 @@ def test_defaults_are_those_of_solve():
     # follow the chosen scheme (test_auto.py).
     assert (disc.scheme, disc.eta, disc.kernel, disc.gradient, disc.flux) == (
         "auto",
-        2.0,
+        None,
         "cubic",
         "quadratic",
         None,
     )
     assert dict(disc.options) == {}
+    # eta likewise: each scheme's own (full-moment's smaller support, the others' 2).
+    assert disc.eta_in_effect is None
+    assert Discretisation(scheme="full-moment").eta_in_effect == 1.3
+    assert Discretisation(scheme="lukyanov-vuik").eta_in_effect == 2.0
+    assert Discretisation(scheme="full-moment", eta=1.7).eta_in_effect == 1.7
+    solved = anisph.solve(PROBLEM)
+    assert (solved.info["scheme"], solved.info["eta"]) == ("full-moment", 1.3)
     assert Discretisation(scheme="lukyanov-vuik").flux_method == "quadratic"
     assert Discretisation(scheme="lukyanov-vuik").rows == "quadratic"
     assert Discretisation(scheme="voronoi").flux_method == "pairs"
@@ -141,7 +148,9 @@ def test_a_geometry_fixes_eta_kernel_and_gradient():
         ({"eta": 2.0}, "eta=2.0 conflicts with the geometry"),
         ({"kernel": "cubic"}, "kernel=cubic conflicts with the geometry"),
         ({"gradient": "sph"}, "gradient='sph' conflicts with the geometry"),
-        ({"discretisation": Discretisation()}, "eta=2.0 conflicts with the geometry"),
+        ({"discretisation": Discretisation(eta=2.0)}, "eta=2.0 conflicts with the geometry"),
+        # eta left to the scheme: the geometry's; the default kernel is not.
+        ({"discretisation": Discretisation()}, "kernel=cubic conflicts with the geometry"),
     ):
         with pytest.raises(ValueError, match=word):
             anisph.solve(PROBLEM, geometry=geometry, **kwargs)

@@ -39,7 +39,7 @@ from ..core.kernels import Kernel, get_kernel
 from ..core.progress import Reporter, reporter
 from ..operators import check_name
 from ..system.driver import solve
-from ..system.options import Discretisation, SolverOptions, merged
+from ..system.options import Discretisation, SolverOptions, merged, shared_geometries
 from .errors import errors as solution_errors
 
 DISTRIBUTIONS: dict[str, tuple[str, float] | None] = {
@@ -84,10 +84,12 @@ Progress = Callable[[str], Any] | Reporter
 
 @dataclass
 class LevelResult:
-    """Errors and cost of one level: n (particles per axis minus one), h = dx, support = 2 eta dx.
+    """Errors and cost of one level: n (particles per axis minus one), h = dx, support = 2 eta dx
+    (``eta`` that of the solve).
 
     ``timings`` (s): "cloud" (generating the cloud) and the solve's own timings; the Geometry is
-    shared, so the pair search and gradients are paid by the first solve on each cloud.
+    shared by the schemes of one eta, so the pair search and gradients are paid by the first of
+    their solves on each cloud.
     """
 
     n: int
@@ -100,6 +102,7 @@ class LevelResult:
     e_u_max: float
     solver: str
     iterations: int
+    eta: float
     timings: dict[str, float] = field(default_factory=dict)
 
 
@@ -302,15 +305,15 @@ def convergence_studies(
     ) as task:
         for n in lv:
             t0 = time.perf_counter()
-            cloud = level_cloud(
-                first, n, distribution, seed, template.eta, template.kernel, volumes
-            )
-            geometry = template.geometry(cloud)
+            eta = DEFAULT_ETA if template.eta is None else template.eta
+            cloud = level_cloud(first, n, distribution, seed, eta, template.kernel, volumes)
+            geometries = shared_geometries(cloud, per_scheme)
             t_cloud = time.perf_counter() - t0
             k = 0
             for case in objs:
                 problem = case.problem(cloud)
                 for disc in per_scheme:
+                    geometry = geometries.get(disc.eta_in_effect)
                     sol = solve(
                         problem, geometry=geometry, discretisation=disc, solver_options=solving
                     )
@@ -320,7 +323,8 @@ def convergence_studies(
                         LevelResult(
                             n=n,
                             h=cloud.spacing,
-                            support=geometry.kernel.support * geometry.h,
+                            support=get_kernel(sol.info["kernel"], cloud.dim).support
+                            * float(sol.info["h"]),
                             N=cloud.n,
                             e_p=err["e_p"],
                             e_u=err["e_u"],
@@ -328,6 +332,7 @@ def convergence_studies(
                             e_u_max=err["e_u_max"],
                             solver=str(sol.info["solver"]),
                             iterations=int(sol.info["iterations"]),
+                            eta=float(sol.info["eta"]),
                             timings=timings,
                         )
                     )
@@ -372,7 +377,7 @@ def _summarise(
         tensor=case.tensor_label,
         distribution=distribution,
         scheme=disc.scheme,
-        eta=disc.eta,
+        eta=rows[0].eta,
         kernel=disc.kernel_name,
         seed=int(seed),
         flux=disc.flux_method,
@@ -553,7 +558,7 @@ def talk_table(
         "solution": solution,
         "scheme": disc.scheme,
         "levels": check_levels(levels),
-        "eta": disc.eta,
+        "eta": studies[0].eta,
         "kernel": disc.kernel_name,
         "seed": int(seed),
         "solver": solving.solver,

@@ -54,7 +54,7 @@ from ..core.kernels import Kernel, get_kernel
 from ..core.progress import Reporter, reporter
 from ..operators import SCHEMES, check_name
 from ..system.driver import solve
-from ..system.options import Discretisation, SolverOptions, merged
+from ..system.options import Discretisation, SolverOptions, merged, shared_geometries
 from .convergence import DEFAULT_VOLUMES, check_levels, check_volumes, fit_rate
 from .errors import errors as solution_errors
 
@@ -152,7 +152,7 @@ class IrregularityResult:
     seeds: list[int]
     levels: list[int]
     stability_levels: list[int]
-    eta: float
+    eta: float | None
     kernel: str
     solver: str
     volumes: str
@@ -356,7 +356,8 @@ def irregularity_study(
     levels : >= :data:`MIN_LEVELS` levels n, (n + 1)^d particles (default :data:`LEVELS`)
     stability_max : sigma_min is computed on the levels of at most this many particles (0: none)
     volumes : "voronoi" (default) or "shepard": the volumes of the jittered clouds
-    eta, kernel : as in :func:`anisph.solve` (one Geometry per cloud serves every scheme)
+    eta, kernel : as in :func:`anisph.solve` (None: each scheme's own eta; one Geometry per cloud
+        serves the schemes of one eta)
     solver, tol : of every solve (default "direct": the errors are the discretisation's)
     progress : a callable receiving one line per cloud, or a Reporter (also a task over solves)
     discretisation, solver_options : templates (the schemes replace the discretisation's scheme)
@@ -415,17 +416,25 @@ def irregularity_study(
             stability = n in stab_levels
             for a, s in clouds:
                 t0 = time.perf_counter()
+                eta = DEFAULT_ETA if template.eta is None else template.eta
                 cloud = irregular_cloud(
-                    obj, n, a, 0 if s is None else s, template.eta, template.kernel, volumes
+                    obj, n, a, 0 if s is None else s, eta, template.kernel, volumes
                 )
-                geometry = template.geometry(cloud)
+                geometries = shared_geometries(cloud, per_scheme.values())
                 problem = obj.problem(cloud)
                 t_cloud = time.perf_counter() - t0
                 for scheme in names:
                     run = runs[(scheme, a, s)]
                     t1 = time.perf_counter()
+                    disc = per_scheme[scheme]
                     e_p, e_u, sigma = _measure(
-                        problem, geometry, per_scheme[scheme], solving, n, stability, run.failures
+                        problem,
+                        geometries.get(disc.eta_in_effect),
+                        disc,
+                        solving,
+                        n,
+                        stability,
+                        run.failures,
                     )
                     run.e_p.append(e_p)
                     run.e_u.append(e_u)

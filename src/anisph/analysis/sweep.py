@@ -29,7 +29,7 @@ from ..core.progress import Reporter, reporter
 from ..core.tensors import TensorField
 from ..operators import check_name
 from ..system.driver import solve
-from ..system.options import Discretisation, SolverOptions, merged
+from ..system.options import Discretisation, SolverOptions, merged, shared_geometries
 from .monotonicity import DMP_TOL, certificate, dmp
 
 SWEEP_SCHEMES: tuple[str, ...] = ("brookshaw", "schwaiger", "lukyanov-vuik", "full-moment", "mfdm")
@@ -107,7 +107,8 @@ class SweepResult:
     n : int
         Lattice intervals per axis (dx = 1 / n, (n + 1)^2 particles).
     particles : int
-    eta : float
+    eta : float or None
+        The schemes' h / dx, None where they differ (each scheme's own).
     kernel : str
     dmp_tol : float
         Tolerance of the violation count (:func:`dmp`).
@@ -137,7 +138,7 @@ class SweepResult:
     angles: tuple[float, ...]
     n: int
     particles: int
-    eta: float
+    eta: float | None
     kernel: str
     dmp_tol: float
     scheme_options: dict[str, dict[str, Any]]
@@ -299,7 +300,7 @@ def sweep(
 
     t_start = time.perf_counter()
     cloud = lattice((int(n) + 1, int(n) + 1))
-    geometry = template.geometry(cloud)
+    geometries = shared_geometries(cloud, cells)
     shape = (len(names), len(ratio_axis), len(angle_axis))
     values: dict[str, NDArray[Any]] = {
         name: np.zeros(
@@ -323,7 +324,7 @@ def sweep(
                         warnings.simplefilter("ignore", AnisphWarning)
                         solution = solve(
                             problem,
-                            geometry=geometry,
+                            geometry=geometries.get(cells[s].eta_in_effect),
                             discretisation=cells[s],
                             solver_options=solving,
                         )
@@ -362,8 +363,8 @@ def sweep(
         angles=angle_axis,
         n=int(n),
         particles=cloud.n,
-        eta=geometry.eta,
-        kernel=geometry.kernel.name,
+        eta=next(iter(geometries)) if len(geometries) == 1 else None,
+        kernel=template.kernel_name,
         dmp_tol=float(dmp_tol),
         scheme_options={key: value for key, value in options.items() if key in names},
         total_seconds=time.perf_counter() - t_start,

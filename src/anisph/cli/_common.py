@@ -21,10 +21,11 @@ import numpy as np
 
 from ..analysis.convergence import DEFAULT_VOLUMES
 from ..cases import exact_cases
+from ..core.cloud import DEFAULT_ETA
 from ..core.kernels import KERNELS
 from ..core.progress import Reporter, Task
 from ..core.sph import GRADIENTS
-from ..operators import AUTO, SCHEMES
+from ..operators import AUTO, SCHEMES, get_scheme
 from ..operators.base import FLUXES
 from ..system.options import Discretisation, SolverOptions
 from ..system.solvers import SOLVERS
@@ -60,6 +61,13 @@ def library_default(cls: type, name: str) -> Any:
     return {f.name: f.default for f in dataclasses.fields(cls)}[name]
 
 
+def scheme_etas() -> str:
+    """The schemes' own etas (``capabilities.default_eta``), e.g. "full-moment 1.3, others 2"."""
+    own = {s: get_scheme(s).capabilities.default_eta for s in SCHEMES}
+    special = [f"{s} {eta:g}" for s, eta in own.items() if eta != DEFAULT_ETA]
+    return ", ".join([*special, f"others {DEFAULT_ETA:g}"])
+
+
 def add_discretisation_arguments(parser: argparse.ArgumentParser, gradients: bool = True) -> None:
     """--eta, --kernel and, with ``gradients``, --flux and --gradient: a Discretisation's fields
     (each None unless given: the library's default applies)."""
@@ -67,8 +75,7 @@ def add_discretisation_arguments(parser: argparse.ArgumentParser, gradients: boo
         "--eta",
         type=float,
         default=None,
-        help="h / dx; the support radius is 2h "
-        f"(default {library_default(Discretisation, 'eta'):g})",
+        help=f"h / dx; the support radius is 2h (default: the scheme's own, {scheme_etas()})",
     )
     parser.add_argument(
         "--kernel",

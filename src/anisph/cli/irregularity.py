@@ -14,6 +14,7 @@ from ..analysis import irregularity as irr
 from ..analysis.convergence import check_levels, check_volumes
 from ..io.plotting import plot_irregularity
 from ..operators import SCHEMES
+from ..system.options import eta_text
 from ._common import (
     UsageError,
     add_case_arguments,
@@ -137,9 +138,10 @@ def format_study(result: irr.IrregularityResult) -> str:
         + (f"{f'sigma_rel (n={stab})':<20}" if stab is not None else "")
         + " | failed"
     )
+    eta = eta_text(result.eta)
     lines = [
         f"{result.case} (tensor {result.tensor}), levels {','.join(map(str, result.levels))}, "
-        f"seeds {','.join(map(str, result.seeds))}, eta {result.eta:g}, kernel {result.kernel}, "
+        f"seeds {','.join(map(str, result.seeds))}, eta {eta}, kernel {result.kernel}, "
         f"volumes {result.volumes}, solver {result.solver}; median [min, max] over the seeds",
     ]
     for scheme in result.schemes:

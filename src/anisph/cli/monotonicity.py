@@ -31,7 +31,7 @@ from ..io.plotting import plot_violations, sweep_heatmap
 from ..operators import SCHEMES
 from ..operators.base import NEUMANN_ROWS
 from ..operators.positive import reduction
-from ..system.options import Discretisation, SolverOptions
+from ..system.options import Discretisation, SolverOptions, eta_text
 from ._common import (
     UsageError,
     add_discretisation_arguments,
@@ -268,10 +268,10 @@ def format_case(report: dict[str, Any]) -> str:
 def format_sweep(result: sweeping.SweepResult) -> str:
     """Plain-text tables of a sweep: per scheme, ratio x angle -> wrong-sign share / overshoot
     (violations)."""
+    eta = eta_text(result.eta)
     lines = [
         f"sweep: {result.case}, K = R(angle) diag(1, 1/ratio) R^T, n = {result.n} "
-        f"({result.particles} particles), "
-        f"eta {result.eta:g}, {result.total_seconds:.1f} s",
+        f"({result.particles} particles), eta {eta}, {result.total_seconds:.1f} s",
         "cells: wrong-sign share of A / overshoot max(umax - 1, -umin, 0) (violations)",
     ]
     width = 24

@@ -31,7 +31,7 @@ from .compiled.inverses import small_inverse
 from .compiled.shapes import kernel_code
 from .kernels import DEFAULT_KERNEL, Kernel, get_kernel
 from .neighbours import Pairs, neighbour_pairs, variable_pairs
-from .smoothing import check_smoothing, local_spacing
+from .smoothing import check_smoothing, smoothing_lengths
 from .tensors import pair_tensor_products
 
 RCOND_MIN = 1e-8
@@ -142,7 +142,7 @@ class Geometry:
         self.smoothing = smoothing
         self.h_particles: NDArray[np.float64] | None = None
         if smoothing == "variable":
-            self.h_particles = self.eta * local_spacing(cloud)
+            self.h_particles = smoothing_lengths(cloud, self.eta, self.kernel.support)
             self.h_particles.flags.writeable = False
             self.h = float(self.h_particles.max())
         else:

@@ -20,6 +20,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import ArrayLike, NDArray
 
+from ..system.options import eta_text
+
 MAX_ARROWS = 324
 """Default largest number of flux arrows of a 2D plot (one per cell of an 18 x 18 grid)."""
 
@@ -219,7 +221,8 @@ def sweep_heatmap(result: Any, scheme: str, path: str | os.PathLike[str] | None 
     ax_w.set_title("M-matrix sign pattern")
     ax_o.set_title("discrete maximum principle")
     fig.suptitle(
-        f"{scheme}: {result.case}, K = R diag(1, 1/ratio) R^T, n = {result.n}, eta = {result.eta:g}"
+        f"{scheme}: {result.case}, K = R diag(1, 1/ratio) R^T, n = {result.n}, "
+        f"eta = {eta_text(result.eta)}"
     )
     if path is not None:
         save(fig, path)
@@ -366,9 +369,10 @@ def plot_irregularity(result: Any, path: str | os.PathLike[str] | None = None) -
         ax.set_xlabel("jitter amplitude (units of dx)")
         ax.grid(True, which="both", alpha=0.3)
     fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 4), fontsize=9)
+    eta = eta_text(result.eta)
     fig.suptitle(
         f"particle irregularity: {result.case} (tensor {result.tensor}), median and min-max over "
-        f"{len(result.seeds)} seed(s), eta {result.eta:g}, {result.volumes} volumes"
+        f"{len(result.seeds)} seed(s), eta {eta}, {result.volumes} volumes"
     )
     if path is not None:
         save(fig, path, dpi=110)

@@ -36,7 +36,7 @@ from typing import Any
 
 import scipy.sparse as sp
 
-from ..core.cloud import DEFAULT_ETA, ParticleCloud
+from ..core.cloud import ParticleCloud
 from ..core.kernels import DEFAULT_KERNEL, Kernel, get_kernel
 from ..core.progress import Reporter
 from ..core.sph import DEFAULT_GRADIENT, Geometry
@@ -120,7 +120,7 @@ def assemble(
         search and gradient; it fixes eta, kernel and gradient, and a contradicting value raises
         ValueError)
     mobility : anything :meth:`TensorField.coerce` accepts
-    eta : h / dx (default :data:`anisph.core.cloud.DEFAULT_ETA`; support radius 2h)
+    eta : h / dx (support radius 2h; default: the scheme's own, ``capabilities.default_eta``)
     kernel : "cubic" (default) or "wendland", or a Kernel
     info : dict filled with the scheme's diagnostics (``scheme``, ``nnz``, ``auto`` where chosen)
     gradient : the <grad p> of the correction terms, "quadratic" (default, as :func:`anisph.solve`)
@@ -148,15 +148,17 @@ def assemble(
                 f"kernel={kernel!r} conflicts with the geometry, built with "
                 f"kernel={geometry.kernel.name!r}"
             )
+        field = TensorField.coerce(mobility)
+        resolved, chosen = resolve(name, geometry.cloud, field)
     else:
+        field = TensorField.coerce(mobility)
+        resolved, chosen = resolve(name, cloud, field)
         geometry = Geometry(
             cloud,
-            DEFAULT_ETA if eta is None else eta,
+            get_scheme(resolved).capabilities.default_eta if eta is None else eta,
             DEFAULT_KERNEL if kernel is None else kernel,
             DEFAULT_GRADIENT if gradient is None else gradient,
         )
-    field = TensorField.coerce(mobility)
-    resolved, chosen = resolve(name, geometry.cloud, field)
     scheme = get_scheme(resolved)
     built = scheme.assemble(
         geometry, field, scheme.options(options), progress=progress, matrix_only=True

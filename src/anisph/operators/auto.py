@@ -88,11 +88,15 @@ class Medium:
     @classmethod
     def of(cls, cloud: ParticleCloud, mobility: Any) -> Medium:
         """The medium ``mobility`` (anything :meth:`TensorField.coerce` accepts) on ``cloud``."""
-        tensors = TensorField.coerce(mobility).evaluate(cloud.points)
+        field = TensorField.coerce(mobility)
+        # A constant field's measures are those of its one tensor (at 1e6 particles the
+        # per-particle eigen-decompositions took a second).
+        tensors = field.evaluate(cloud.points[:1] if field.is_constant else cloud.points)
         return cls(
             dim=cloud.dim,
             box=_on_box(cloud),
-            jumps=_jumps(cloud.points, np.trace(tensors, axis1=1, axis2=2)),
+            jumps=not field.is_constant
+            and _jumps(cloud.points, np.trace(tensors, axis1=1, axis2=2)),
             defect=anisotropy_defect(tensors, metric_transform(tensors)),
             anisotropy=metric_anisotropy(tensors),
             coupling=coupling(tensors),

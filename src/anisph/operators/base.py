@@ -29,6 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from ..core.cloud import DEFAULT_ETA
 from ..core.progress import Reporter
 from ..core.sph import Geometry
 from ..core.tensors import TensorField
@@ -52,6 +53,8 @@ class Capabilities:
     default_flux : the flux reconstruction unless the user names one (one of :data:`FLUXES`)
     default_neumann_rows : the Neumann rows unless the user names them (one of
         :data:`NEUMANN_ROWS`), or None: those of the discretisation's ``gradient``
+    default_eta : h / dx unless the user names it (:data:`anisph.core.cloud.DEFAULT_ETA` but
+        where the scheme's error constant is measured to be lower at a smaller support)
     boundary_points : takes the problem's boundary (``boundary=``, a :class:`BoxBoundary`):
         its rows next to the box use points of the faces and their data
     own_pair_flux : its :class:`Assembly` carries its own particle-flux operator (``flux="pairs"``
@@ -70,6 +73,7 @@ class Capabilities:
 
     default_flux: str = "quadratic"
     default_neumann_rows: str | None = None
+    default_eta: float = DEFAULT_ETA
     boundary_points: bool = False
     own_pair_flux: bool = False
     kernel_pairs: bool = True
@@ -84,6 +88,8 @@ class Capabilities:
             raise ValueError(f"default_flux must be one of {', '.join(FLUXES)}")
         if self.default_neumann_rows is not None and self.default_neumann_rows not in NEUMANN_ROWS:
             raise ValueError(f"default_neumann_rows must be one of {', '.join(NEUMANN_ROWS)}")
+        if not self.default_eta > 0:
+            raise ValueError(f"default_eta must be positive, got {self.default_eta}")
 
 
 @dataclass(frozen=True)

@@ -39,7 +39,7 @@ from ..cases.casefile.schema import (
     read_toml,
 )
 from ..cases.casefile.values import data_value, expression, top_case
-from ..core.cloud import ParticleCloud
+from ..core.cloud import DEFAULT_ETA, ParticleCloud
 from ..io.cornerpoint.grid import CornerPointGrid
 from ..io.fvca5 import BOUNDARY_VOLUMES, read_fvca5
 from ..io.grids import side_mask
@@ -218,16 +218,17 @@ def _part(
         raise type(exc)(f"{r.path}: {where} {source}: {exc}") from None
     if r.string(table, "volumes", where, ("given", "shepard")) == "shepard":
         arrays = {k: v for k, v in part.arrays.items() if k != "volumes"}
+        eta = DEFAULT_ETA if disc.eta is None else disc.eta
         part = Part(
             arrays=arrays,
             n=part.n,
             dim=part.dim,
             spacing=part.spacing,
             scale=part.scale,
-            volume_method=f"shepard(eta={disc.eta}, {disc.kernel_name})",
-            shepard=(disc.eta, disc.kernel_name),
+            volume_method=f"shepard(eta={eta}, {disc.kernel_name})",
+            shepard=(eta, disc.kernel_name),
         )
-        text += f", Shepard volumes (eta={disc.eta}, {disc.kernel_name})"
+        text += f", Shepard volumes (eta={eta}, {disc.kernel_name})"
     return part, text, source == "grid"
 
 

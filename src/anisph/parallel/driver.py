@@ -41,7 +41,7 @@ from ..core.exceptions import AnisphWarning
 from ..core.kernels import Kernel
 from ..core.neighbours import Pairs
 from ..core.progress import Reporter, reporter
-from ..core.smoothing import VARIABLE_REACH, widest_spacing
+from ..core.smoothing import graded, widest_spacing
 from ..core.sph import Geometry
 from ..operators import AUTO, get_scheme
 from ..operators.auto import Medium, decide
@@ -229,7 +229,6 @@ def solve(
         return width * dx * scale
 
     t0 = time.perf_counter()
-    pairs_reach = kernel_reach(disc.eta, disc.kernel, d)
     if "volumes" not in owned:
         eta_v, kernel_v = part.shepard or (DEFAULT_ETA, "cubic")
         ranks.grow(physical(kernel_reach(eta_v, kernel_v, d)))
@@ -242,18 +241,11 @@ def solve(
     inner = ~owned["boundary"]
     widest = widest_spacing(owned["volumes"], owned["boundary"], part.spacing, d)
     widest = float(comm.allreduce(widest if inner.any() else 0.0, op=mpi().MAX))
-    smoothing = disc.smoothing
-    if smoothing == "auto":
-        smoothing = "variable" if widest > VARIABLE_REACH * disc.eta else "uniform"
-    if smoothing == "variable":
-        raise ValueError(
-            "smoothing: variable smoothing lengths are serial only (their pairs reach from each "
-            "end's own support); solve with anisph.solve, or pass smoothing='uniform'"
-        )
-    disc = dataclasses.replace(disc, smoothing=smoothing)
     chosen = None
     if disc.scheme == AUTO:
-        ranks.grow(physical(pairs_reach))
+        # The medium's jump test reads nearest neighbours: ghosts to the widest default support.
+        eta = DEFAULT_ETA if disc.eta is None else disc.eta
+        ranks.grow(physical(kernel_reach(eta, disc.kernel, d)))
     whole = _part(ranks, distributed, part)
     if disc.scheme == AUTO:
         with warnings.catch_warnings():
@@ -272,6 +264,15 @@ def solve(
             f"scheme {disc.scheme!r} is nonlinear: the parallel backend does not iterate it yet; "
             "solve it with anisph.solve (serial), or use scheme='voronoi' here"
         )
+    smoothing = disc.smoothing
+    if smoothing == "auto":
+        smoothing = "variable" if graded(widest, disc.eta_in_effect) else "uniform"
+    if smoothing == "variable":
+        raise ValueError(
+            "smoothing: variable smoothing lengths are serial only (their pairs reach from each "
+            "end's own support); solve with anisph.solve, or pass smoothing='uniform'"
+        )
+    disc = dataclasses.replace(disc, smoothing=smoothing)
     any_neumann = _any(comm, distributed.masks(ranks.cloud(part), ranks.local)[1])
     positive = scheme.capabilities.positive_stencils or (any_neumann and disc.rows == "positive")
     width = scheme_reach(

@@ -43,7 +43,7 @@ def scheme_reach(
     ``anisotropy``: cond(Mbar) of the medium; ``positive_radius``: the largest default candidate
     radius of positive stencils over the medium."""
     scheme = get_scheme(disc.scheme)
-    pairs = kernel_reach(disc.eta, disc.kernel, dim)
+    pairs = kernel_reach(disc.eta_in_effect, disc.kernel, dim)
     options = disc.scheme_options
     reach = Reach(
         pairs=pairs, anisotropy=anisotropy, positive_radius=positive_radius, flux=disc.flux_method

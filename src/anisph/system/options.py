@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import Any, TypeVar
 
 import numpy as np
@@ -50,8 +50,10 @@ class Discretisation:
     ----------
     scheme : one of :data:`anisph.SCHEMES`, or "auto" (default: chosen from the medium and the
         cloud by :func:`anisph.operators.auto.choose` when the problem is solved)
-    eta : h / dx, the smoothing length in units of the spacing (support radius 2h; default
-        :data:`anisph.core.cloud.DEFAULT_ETA`)
+    eta : h / dx, the smoothing length in units of the spacing (support radius 2h); None
+        (default): the scheme's own (``capabilities.default_eta``: full-moment 1.3, the others
+        :data:`anisph.core.cloud.DEFAULT_ETA`), resolved when the scheme is known
+        (:attr:`eta_in_effect`)
     kernel : "cubic" (default), "wendland" or a :class:`~anisph.core.kernels.Kernel`
     smoothing : "auto" (default), "uniform" or "variable" (:mod:`anisph.core.smoothing`): one
         smoothing length h = eta dx, or one per particle from its local spacing; "auto" takes
@@ -72,7 +74,7 @@ class Discretisation:
     """
 
     scheme: str = DEFAULT_SCHEME
-    eta: float = DEFAULT_ETA
+    eta: float | None = None
     kernel: str | Kernel = DEFAULT_KERNEL
     gradient: str = DEFAULT_GRADIENT
     flux: str | None = None
@@ -82,13 +84,14 @@ class Discretisation:
 
     def __post_init__(self) -> None:
         check_name(self.scheme)
-        if isinstance(self.eta, bool) or not isinstance(
-            self.eta, (int, float, np.integer, np.floating)
-        ):
-            raise TypeError(f"eta must be a number (h / dx), got {self.eta!r}")
-        if not (self.eta > 0 and math.isfinite(self.eta)):
-            raise ValueError(f"eta (h / dx) must be positive and finite, got {self.eta}")
-        object.__setattr__(self, "eta", float(self.eta))
+        if self.eta is not None:
+            if isinstance(self.eta, bool) or not isinstance(
+                self.eta, (int, float, np.integer, np.floating)
+            ):
+                raise TypeError(f"eta must be a number (h / dx), got {self.eta!r}")
+            if not (self.eta > 0 and math.isfinite(self.eta)):
+                raise ValueError(f"eta (h / dx) must be positive and finite, got {self.eta}")
+            object.__setattr__(self, "eta", float(self.eta))
         if isinstance(self.kernel, str):
             if self.kernel not in KERNELS:
                 raise ValueError(
@@ -145,6 +148,16 @@ class Discretisation:
         return get_scheme(self.scheme).capabilities.default_flux
 
     @property
+    def eta_in_effect(self) -> float | None:
+        """h / dx in effect: ``eta``, or when that is None the scheme's own; None while the
+        scheme is "auto" and no eta is named."""
+        if self.eta is not None:
+            return self.eta
+        if self.scheme == AUTO:
+            return None
+        return get_scheme(self.scheme).capabilities.default_eta
+
+    @property
     def rows(self) -> str | None:
         """The Neumann rows in effect: ``neumann_rows``, or when that is None the scheme's own or
         else ``gradient``; None while the scheme is "auto" and none is named."""
@@ -157,10 +170,13 @@ class Discretisation:
 
     def geometry(self, cloud: ParticleCloud) -> Geometry:
         """The :class:`Geometry` of ``cloud`` this discretisation needs (pairs at 2h, its kernel,
-        gradient and smoothing lengths, "auto" decided on ``cloud``)."""
-        return Geometry(
-            cloud, self.eta, self.kernel, self.gradient, resolve(self.smoothing, cloud, self.eta)
-        )
+        gradient and smoothing lengths, "auto" decided on ``cloud``); while the scheme is "auto"
+        and no eta is named, at :data:`anisph.core.cloud.DEFAULT_ETA` (the geometry then fixes
+        it for the scheme chosen)."""
+        eta = self.eta_in_effect
+        if eta is None:
+            eta = DEFAULT_ETA
+        return Geometry(cloud, eta, self.kernel, self.gradient, resolve(self.smoothing, cloud, eta))
 
     @classmethod
     def of(cls, geometry: Geometry, **changes: Any) -> Discretisation:
@@ -188,7 +204,9 @@ class Discretisation:
             "kernel": geometry.kernel,
             "gradient": geometry.gradient_method,
         }
-        ours = {"eta": self.eta, "kernel": kernel, "gradient": self.gradient}
+        ours = {"eta": self.eta_in_effect, "kernel": kernel, "gradient": self.gradient}
+        if ours["eta"] is None:
+            ours["eta"] = geometry.eta
         if self.smoothing != "auto":
             theirs["smoothing"] = geometry.smoothing
             ours["smoothing"] = self.smoothing
@@ -202,10 +220,11 @@ class Discretisation:
                 )
 
     def summary(self) -> dict[str, Any]:
-        """JSON-ready fields (the kernel by name; the flux and the Neumann rows in effect, None
-        while the scheme is "auto")."""
+        """JSON-ready fields (the kernel by name; the eta, the flux and the Neumann rows in effect,
+        None while the scheme is "auto")."""
         out = dataclasses.asdict(self)
         out["kernel"] = self.kernel_name
+        out["eta"] = self.eta_in_effect
         out["flux"] = self.flux_method
         out["neumann_rows"] = self.rows
         out["options"] = dict(self.options)
@@ -269,6 +288,27 @@ class SolverOptions:
         return dataclasses.asdict(self)
 
 
+def shared_geometries(
+    cloud: ParticleCloud, discretisations: Iterable[Discretisation]
+) -> dict[float, Geometry]:
+    """One :class:`Geometry` of ``cloud`` per eta in effect among ``discretisations`` (studies that
+    solve several schemes on one cloud share the pair search of the schemes with one eta); look
+    one up with ``.get(disc.eta_in_effect)``: None for "auto" without an eta, whose solve builds
+    its own at the chosen scheme's eta."""
+    first: dict[float, Discretisation] = {}
+    for disc in discretisations:
+        eta = disc.eta_in_effect
+        if eta is not None:
+            first.setdefault(eta, dataclasses.replace(disc, eta=eta))
+    return {eta: disc.geometry(cloud) for eta, disc in first.items()}
+
+
+def eta_text(eta: float | None) -> str:
+    """``eta`` for a report's heading: the number, or "each scheme's own" for None (a study whose
+    schemes take their own etas)."""
+    return "each scheme's own" if eta is None else f"{eta:g}"
+
+
 Options = TypeVar("Options", Discretisation, SolverOptions)
 
 
@@ -277,7 +317,8 @@ def merged(cls: type[Options], given: Options | None, what: str, **keywords: Any
     contradicts ``given``.
 
     ``what`` names ``given`` in the message (the argument it came from). A keyword equal to the
-    field of ``given`` is accepted; Discretisation's ``options`` merge key by key.
+    field of ``given``, or given where that field is None (left to its default), is accepted;
+    Discretisation's ``options`` merge key by key.
     """
     explicit = {key: value for key, value in keywords.items() if value is not None}
     if given is None:
@@ -295,6 +336,8 @@ def merged(cls: type[Options], given: Options | None, what: str, **keywords: Any
                         f"{mine[name]!r}"
                     )
             changes[key] = {**mine, **value}
+        elif mine is None:
+            changes[key] = value
         elif not _same(mine, value):
             raise ValueError(
                 f"{key}={_show(value)} conflicts with {what}.{key} = {_show(mine)}; give it in one "

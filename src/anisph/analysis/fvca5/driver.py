@@ -20,7 +20,7 @@ from ...core.sph import Geometry
 from ...io.fvca5 import mesh_cloud, read_fvca5_mesh
 from ...operators import AUTO, SCHEMES
 from ...system.driver import solve
-from ...system.options import Discretisation, SolverOptions, merged
+from ...system.options import Discretisation, SolverOptions, merged, shared_geometries
 from ...system.solution import Solution
 from ..monotonicity import DMP_TOL, dmp
 from .benchmark import (
@@ -133,21 +133,24 @@ def fvca5_report(
     }
     say = reporter(progress)
 
-    clouds_cache: dict[tuple[str, str], tuple[ParticleCloud, Geometry]] = {}
+    clouds_cache: dict[tuple[str, str], tuple[ParticleCloud, dict[float, Geometry]]] = {}
+    # The clouds' Shepard volumes: at the eta named, else the clouds' own.
+    volume_eta = DEFAULT_ETA if template.eta is None else template.eta
 
-    def cloud_of(family: str, label: str, n: int) -> tuple[ParticleCloud, Geometry]:
+    def cloud_of(family: str, label: str, n: int) -> tuple[ParticleCloud, dict[float, Geometry]]:
+        """The cloud and its Geometry per eta in effect (each scheme's own where none is named)."""
         key = (family, label)
         if key not in clouds_cache:
             if family == "mesh":
-                cloud = mesh_cloud(read_fvca5_mesh(label), eta=template.eta, kernel=template.kernel)
+                cloud = mesh_cloud(read_fvca5_mesh(label), eta=volume_eta, kernel=template.kernel)
             else:
                 cloud = lattice((n + 1, n + 1))
                 if family == "jitter":
                     cloud = jitter(cloud, a, seed=seed)
                     # jitter() gives the Shepard volumes of the default kernel and eta.
-                    if template.eta != DEFAULT_ETA or template.kernel != DEFAULT_KERNEL:
-                        cloud = cloud.with_shepard_volumes(template.eta, template.kernel)
-            clouds_cache[key] = (cloud, template.geometry(cloud))
+                    if volume_eta != DEFAULT_ETA or template.kernel != DEFAULT_KERNEL:
+                        cloud = cloud.with_shepard_volumes(volume_eta, template.kernel)
+            clouds_cache[key] = (cloud, shared_geometries(cloud, per_scheme.values()))
         return clouds_cache[key]
 
     plan = []
@@ -181,7 +184,7 @@ def fvca5_report(
             fluxes = exact_side_fluxes(case) if case.exact else None
             family_rows: dict[str, list[Fvca5Row]] = {s: [] for s in scheme_names}
             for level, (label, n) in enumerate(levels):
-                cloud, geometry = cloud_of(family, label, n)
+                cloud, geometries = cloud_of(family, label, n)
                 for scheme in scheme_names:
                     row = Fvca5Row(test, variant, family, label, level, scheme, cloud.n)
                     t0 = time.perf_counter()
@@ -191,7 +194,7 @@ def fvca5_report(
                             problem = case.problem(cloud)
                             sol = solve(
                                 problem,
-                                geometry=geometry,
+                                geometry=geometries.get(per_scheme[scheme].eta_in_effect),
                                 discretisation=per_scheme[scheme],
                                 solver_options=solving,
                             )

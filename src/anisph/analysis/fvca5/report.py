@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ...system.options import eta_text
 from .benchmark import BOUNDS
 
 EXACT_COLUMNS = (
@@ -307,7 +308,7 @@ def _variants(rows: list[Fvca5Row], test: str) -> list[str]:
 def _settings_line(settings: dict[str, Any], seconds: float) -> str:
     sizes = ", ".join(map(str, settings["sizes"]))
     return (
-        f"Schemes {', '.join(settings['schemes'])}; eta {settings['eta']:g}, kernel "
+        f"Schemes {', '.join(settings['schemes'])}; eta {eta_text(settings['eta'])}, kernel "
         f"{settings['kernel']}, solver {settings['solver']} (tol {settings['tol']:g}); lattice "
         f"sizes n = {sizes} (jitter {settings['jitter']:g}, seed {settings['seed']}); "
         f"{seconds:.0f} s."

@@ -107,16 +107,10 @@ def analyse_case(
     spec = get_case(case)
     problem = spec.problem(cloud)
     lower, upper = spec.bounds
-    say(f"{case}: {cloud.n} particles (n = {n}), scheme {disc.scheme}, eta {disc.eta:g}")
-    geometry = disc.geometry(cloud)
-    solution = solve(
-        problem,
-        geometry=geometry,
-        progress=say,
-        discretisation=disc,
-        solver_options=options,
-    )
+    say(f"{case}: {cloud.n} particles (n = {n}), scheme {disc.scheme}")
+    solution = solve(problem, progress=say, discretisation=disc, solver_options=options)
     scheme = solution.info["scheme"]
+    geometry = solution.geometry
 
     t0 = time.perf_counter()
     cert = certificate(solution.matrix, dense_check=dense_check)
