@@ -340,3 +340,49 @@ def test_threaded_chunks_give_the_answer_of_one_chunk(monkeypatch: pytest.Monkey
     np.testing.assert_allclose(p_many, p_one, rtol=0, atol=1e-10)
     for many, one in zip(ops_many, ops_one):
         np.testing.assert_allclose(many, one, rtol=0, atol=1e-12 * np.abs(one).max())
+
+
+@pytest.mark.parametrize("cloud", CLOUDS[:3], ids=IDS[:3])
+@pytest.mark.parametrize("constant", [True, False])
+def test_full_moment_operator_matches(cloud, constant: bool, numpy_path) -> None:
+    # The fused fourth moments and pair weights against the numpy path's per-pair arrays, with
+    # and without the (div M) . grad p term of a heterogeneous field.
+    d = cloud.dim
+    if constant:
+        field = TensorField.constant(np.eye(d) + 0.3 * (np.ones((d, d)) - np.eye(d)))
+    else:
+        field = TensorField.from_callable(
+            lambda x: (1.0 + 0.5 * np.sin(3.0 * x[:, 0]))[:, None, None] * np.eye(x.shape[1])
+        )
+    fast = anisph.assemble("full-moment", cloud, field, eta=1.3)
+    with numpy_path:
+        ref = anisph.assemble("full-moment", cloud, field, eta=1.3)
+    np.testing.assert_allclose(
+        fast.toarray(), ref.toarray(), rtol=0, atol=1e-12 * np.abs(ref).max()
+    )
+
+
+def test_certified_inverse_decides_as_the_exact_ratio() -> None:
+    # A jittered lattice squashed in y by eps: the normal matrices' lambda_min / lambda_max falls
+    # like eps^4 through RCOND_MIN_LSQ. The Cholesky bound clears the well-conditioned ones, the
+    # rest get Jacobi's exact ratio, so ratio >= 1e-12 passes or fails as the eigenvalues say.
+    from anisph.core.compiled.geometry import least_squares_inverse_rows
+
+    decided = set()
+    for eps in (1.0, 1e-2, 1e-3, 3e-4, 1e-4):
+        points = jitter(lattice((15, 15)), 0.3, seed=4).points * [1.0, eps]
+        cloud = anisph.ParticleCloud(points, spacing=1 / 14)
+        geo = Geometry(cloud, eta=2.0)
+        pairs, kernel = geo.pairs, geo.fused_kernel()
+        args = (pairs.indptr, pairs.j, cloud.points, cloud.volumes, geo.h, kernel)
+        inv, ratio = least_squares_inverse_rows(*args, 1e-12)
+        exact_inv, exact = least_squares_inverse_rows(*args, np.inf)
+        np.testing.assert_array_equal(ratio >= 1e-12, exact >= 1e-12)
+        assert (ratio <= exact + 1e-9 * np.abs(exact)).all()
+        good = exact >= 1e-6
+        if good.any():
+            np.testing.assert_allclose(
+                inv[good], exact_inv[good], rtol=0, atol=1e-9 * np.abs(exact_inv[good]).max()
+            )
+        decided |= set((exact >= 1e-12).tolist())
+    assert decided == {True, False}

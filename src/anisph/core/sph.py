@@ -359,7 +359,13 @@ class Geometry:
         kernel = self.fused_kernel()
         if kernel is not None:
             inv, rcond = least_squares_inverse_rows(
-                pairs.indptr, pairs.j, self.cloud.points, self.cloud.volumes, self.h, kernel
+                pairs.indptr,
+                pairs.j,
+                self.cloud.points,
+                self.cloud.volumes,
+                self.h,
+                kernel,
+                RCOND_MIN_LSQ,
             )
         else:
             omega = self.times_vj(self.w)

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..core.assembly import difference_matrix, row_sums
+from ..core.compiled.geometry import fourth_moment_systems, full_moment_weights
 from ..core.progress import Reporter
 from ..core.sph import Geometry
 from ..core.tensors import TensorField
@@ -44,34 +45,41 @@ def _quadratic_monomials(
     geometry: Geometry,
 ) -> tuple[list[tuple[int, int]], list[NDArray[np.float64]]]:
     """The index pairs (a, b), a <= b, and the per-pair monomials x^a x^b, each a contiguous (P,)
-    array."""
+    array (the numpy path)."""
     x = geometry.pairs.x
     columns = [np.ascontiguousarray(x[:, a]) for a in range(geometry.dim)]
-    index = list(combinations_with_replacement(range(geometry.dim), 2))
+    index = _index(geometry.dim)
     return index, [columns[a] * columns[b] for a, b in index]
 
 
-def _solve_moments(
-    geometry: Geometry,
-    tensors: NDArray[np.float64],
-    index: list[tuple[int, int]],
-    monomials: list[NDArray[np.float64]],
-) -> NDArray[np.float64]:
-    """The unknowns B_ab, a <= b, as (N, k): see :func:`moment_coefficients`."""
-    d = geometry.dim
-    n = geometry.n
-    t = np.asarray(tensors, dtype=np.float64)
-    if t.shape not in ((n, d, d), (d, d)):
-        raise ValueError(f"tensors must have shape ({n}, {d}, {d}) or ({d}, {d}), got {t.shape}")
+def _index(dim: int) -> list[tuple[int, int]]:
+    """The unknowns' index pairs (a, b), a <= b."""
+    return list(combinations_with_replacement(range(dim), 2))
+
+
+def _systems(geometry: Geometry, index: list[tuple[int, int]]) -> NDArray[np.float64]:
+    """S_I[p, q] = mu_p mu_q T_I^{abce}, (N, k, k) (:func:`moment_coefficients`)."""
+    kernel = geometry.fused_kernel()
+    if kernel is not None:
+        pairs = geometry.pairs
+        return fourth_moment_systems(
+            pairs.indptr,
+            pairs.j,
+            geometry.cloud.points,
+            geometry.cloud.volumes,
+            geometry.h,
+            kernel,
+            np.array(index),
+        )
+    _, monomials = _quadratic_monomials(geometry)
     pairs = geometry.pairs
     base = geometry.vf / pairs.r**2
     mult = np.array([1.0 if a == b else 2.0 for a, b in index])
     k = len(index)
-
     # T^{abce} depends on the sorted index tuple only: 5 distinct sums in 2D, 15 in 3D.
     quartic: dict[tuple[int, ...], NDArray[np.float64]] = {}
     buffer = np.empty(len(pairs))
-    system = np.empty((n, k, k))
+    system = np.empty((geometry.n, k, k))
     for p, (c, e) in enumerate(index):
         for q in range(p, k):
             key = tuple(sorted(index[q] + (c, e)))
@@ -80,6 +88,21 @@ def _solve_moments(
                 buffer *= base
                 quartic[key] = row_sums(pairs, buffer)
             system[:, p, q] = system[:, q, p] = mult[p] * mult[q] * quartic[key]
+    return system
+
+
+def _solve_moments(
+    geometry: Geometry, tensors: NDArray[np.float64], index: list[tuple[int, int]]
+) -> NDArray[np.float64]:
+    """The unknowns B_ab, a <= b, as (N, k): see :func:`moment_coefficients`."""
+    d = geometry.dim
+    n = geometry.n
+    t = np.asarray(tensors, dtype=np.float64)
+    if t.shape not in ((n, d, d), (d, d)):
+        raise ValueError(f"tensors must have shape ({n}, {d}, {d}) or ({d}, {d}), got {t.shape}")
+    system = _systems(geometry, index)
+    mult = np.array([1.0 if a == b else 2.0 for a, b in index])
+    k = len(index)
     if t.ndim == 2:
         rhs = np.broadcast_to(
             np.array([mult[p] * t[c, e] for p, (c, e) in enumerate(index)]), (n, k)
@@ -87,20 +110,36 @@ def _solve_moments(
     else:
         rhs = np.stack([mult[p] * t[:, c, e] for p, (c, e) in enumerate(index)], axis=1)
 
-    lam = np.linalg.eigvalsh(system)
-    bad = np.flatnonzero(~(lam[:, 0] > MOMENT_RCOND_MIN * lam[:, -1]))
+    bad = _ill_conditioned(system)
     if bad.size:
         j = int(bad[0])
         raise ValueError(
             f"cloud: {bad.size} particle(s) have a singular fourth-moment system T_I (full-moment "
             "scheme); "
             f"first: particle {j} at {geometry.cloud.points[j].tolist()} with "
-            f"{int(pairs.counts[j])} neighbours "
+            f"{int(geometry.pairs.counts[j])} neighbours "
             f"within 2h = {geometry.kernel.support * geometry.h:.4g}; indices {bad[:10].tolist()}"
             f"{' ...' if bad.size > 10 else ''}. Increase eta or check the cloud for collinear "
             "particles."
         )
     return np.linalg.solve(system, rhs[..., None])[..., 0]
+
+
+def _ill_conditioned(system: NDArray[np.float64]) -> NDArray[np.int64]:
+    """The particles whose lambda_min / lambda_max <= MOMENT_RCOND_MIN: eigenvalues only where
+    the bound lambda_min / lambda_max >= 1 / (|S|_F |S^{-1}|_F) does not clear them (a batched
+    inverse is a quarter of the cost of a batched eigvalsh)."""
+    try:
+        with np.errstate(all="ignore"):
+            inverse = np.linalg.inv(system)
+        bound = 1.0 / np.sqrt(
+            np.einsum("nij,nij->n", system, system) * np.einsum("nij,nij->n", inverse, inverse)
+        )
+        doubt = np.flatnonzero(~(bound > MOMENT_RCOND_MIN))
+    except np.linalg.LinAlgError:
+        doubt = np.arange(len(system))
+    lam = np.linalg.eigvalsh(system[doubt])
+    return doubt[~(lam[:, 0] > MOMENT_RCOND_MIN * lam[:, -1])]
 
 
 def moment_coefficients(geometry: Geometry, tensors: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -112,8 +151,8 @@ def moment_coefficients(geometry: Geometry, tensors: NDArray[np.float64]) -> NDA
     ValueError naming the particles whose system is singular or ill-conditioned (too few or
     degenerate neighbours).
     """
-    index, monomials = _quadratic_monomials(geometry)
-    sol = _solve_moments(geometry, tensors, index, monomials)
+    index = _index(geometry.dim)
+    sol = _solve_moments(geometry, tensors, index)
     d = geometry.dim
     out = np.empty((geometry.n, d, d))
     for p, (a, b) in enumerate(index):
@@ -142,26 +181,57 @@ class FullMoment(Scheme):
         matrix_only: bool = False,
     ) -> Assembly:
         pairs = geometry.pairs
-        counts = pairs.counts
         tensors = mobility.evaluate(geometry.cloud.points)
-        index, monomials = _quadratic_monomials(geometry)
-        sol = _solve_moments(
-            geometry, tensors[0] if mobility.is_constant else tensors, index, monomials
+        index = _index(geometry.dim)
+        sol = _solve_moments(geometry, tensors[0] if mobility.is_constant else tensors, index)
+        mult = np.array([1.0 if a == b else 2.0 for a, b in index])
+        extra = (
+            np.zeros((geometry.n, geometry.dim))
+            if mobility.is_constant
+            else geometry.tensor_divergence(tensors)
         )
-        # w_IJ = 2 V_J F_IJ / r^2 sum_(a<=b) mu_ab B_I,ab x^a x^b; pairs are sorted by I, so
-        # per-particle values reach their pairs by np.repeat (a contiguous copy) rather than a
-        # gather at pairs.i.
-        w = np.zeros(len(pairs))
-        for p, (a, b) in enumerate(index):
-            w += np.repeat((1.0 if a == b else 2.0) * sol[:, p], counts) * monomials[p]
-        del monomials
-        w *= 2.0 * geometry.vf / pairs.r**2
-        correction = -row_sums(pairs, w[:, None] * pairs.x)
-        if not mobility.is_constant:
-            correction += geometry.tensor_divergence(tensors)
-        w += np.einsum("pk,pk->p", np.repeat(correction, counts, axis=0), geometry.gradient_weights)
+        kernel = geometry.fused_kernel()
+        if kernel is not None:
+            w = full_moment_weights(
+                pairs.indptr,
+                pairs.j,
+                geometry.cloud.points,
+                geometry.cloud.volumes,
+                geometry.h,
+                kernel,
+                np.array(index),
+                sol * mult,
+                extra,
+                geometry.gradient_weights,
+            )
+        else:
+            w = _weights(geometry, index, sol * mult, extra)
         matrix = difference_matrix(geometry.pattern, pairs, w)
         return Assembly(matrix, {"divergence_term": not mobility.is_constant})
+
+
+def _weights(
+    geometry: Geometry,
+    index: list[tuple[int, int]],
+    coefficients: NDArray[np.float64],
+    extra: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """w_IJ + c_I . g_IJ (P,) on the numpy path: see
+    :func:`anisph.core.compiled.geometry.full_moment_weights`."""
+    pairs = geometry.pairs
+    counts = pairs.counts
+    _, monomials = _quadratic_monomials(geometry)
+    # w_IJ = 2 V_J F_IJ / r^2 sum_(a<=b) mu_ab B_I,ab x^a x^b; pairs are sorted by I, so
+    # per-particle values reach their pairs by np.repeat (a contiguous copy) rather than a
+    # gather at pairs.i.
+    w = np.zeros(len(pairs))
+    for p in range(len(index)):
+        w += np.repeat(coefficients[:, p], counts) * monomials[p]
+    del monomials
+    w *= 2.0 * geometry.vf / pairs.r**2
+    correction = extra - row_sums(pairs, w[:, None] * pairs.x)
+    w += np.einsum("pk,pk->p", np.repeat(correction, counts, axis=0), geometry.gradient_weights)
+    return w
 
 
 SCHEME = FullMoment()

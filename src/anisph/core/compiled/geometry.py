@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import runtime
-from .inverses import _jacobi_inverse
+from .inverses import _certified_inverse
 from .shapes import _monomials, _offset, _shape
 
 
@@ -56,15 +56,17 @@ def least_squares_inverse_rows(
     volumes: NDArray[np.float64],
     h: float,
     kernel: tuple[int, float, float],
+    certify: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The first d rows of A_I^{-1} (N, d, k) and lambda_min / lambda_max of A_I (N,), A_I = sum_J
-    V_J W_IJ phi_IJ phi_IJ^T.
+    V_J W_IJ phi_IJ phi_IJ^T, or a lower bound of that ratio where the bound is >= ``certify``.
 
     phi = (s, s_a s_b for a <= b), s = x_IJ / h, k = d (d + 3) / 2: the least-squares normal
-    matrices, each formed, diagonalised (Jacobi, as
-    :func:`~anisph.core.compiled.inverses.symmetric_inverse`) and dropped in one pass, so
-    that neither (N, k, k) stack is stored (1.3 GB at 1e6 particles in 3D); only the gradient
-    rows of the inverse enter the weights.
+    matrices, each formed, inverted (Cholesky, certified by 1 / (|A|_F |A^{-1}|_F) >= ``certify``;
+    else diagonalised by Jacobi, as :func:`~anisph.core.compiled.inverses.symmetric_inverse`) and
+    dropped in one pass, so that neither (N, k, k) stack is stored (1.3 GB at 1e6 particles in
+    3D); only the gradient rows of the inverse enter the weights. A check ``ratio >= certify``
+    therefore decides as the exact ratio would.
     """
     code, sw, _ = kernel
     n, d = points.shape
@@ -81,6 +83,7 @@ def least_squares_inverse_rows(
         code,
         sw,
         k,
+        float(certify),
         inv,
         ratio,
     )
@@ -164,6 +167,123 @@ def spherical_pairs(
     return out
 
 
+def fourth_moment_systems(
+    indptr: NDArray[np.int64],
+    j: NDArray[np.integer],
+    points: NDArray[np.float64],
+    volumes: NDArray[np.float64],
+    h: float,
+    kernel: tuple[int, float, float],
+    index: NDArray[np.int64],
+) -> NDArray[np.float64]:
+    """S_I[p, q] = mu_p mu_q sum_J V_J F_IJ x^a x^b x^c x^e / r_IJ^2, (N, k, k), (a, b) = index[p],
+    (c, e) = index[q], mu = 1 on and 2 off the diagonal: the full-moment scheme's systems
+    (:func:`anisph.operators.full_moment.moment_coefficients`), with x and F per pair."""
+    code, _, sf = kernel
+    n = points.shape[0]
+    k = len(index)
+    out = np.zeros((n, k, k))
+    runtime.in_threads(
+        _fourth_moments,
+        n,
+        indptr,
+        j,
+        np.ascontiguousarray(points),
+        volumes,
+        float(h),
+        code,
+        sf,
+        np.ascontiguousarray(index, dtype=np.int64),
+        out,
+    )
+    return out
+
+
+def full_moment_weights(
+    indptr: NDArray[np.int64],
+    j: NDArray[np.integer],
+    points: NDArray[np.float64],
+    volumes: NDArray[np.float64],
+    h: float,
+    kernel: tuple[int, float, float],
+    index: NDArray[np.int64],
+    coefficients: NDArray[np.float64],
+    extra: NDArray[np.float64],
+    gradient: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """w_IJ + c_I . g_IJ (P,): w_IJ = 2 V_J F_IJ / r_IJ^2 sum_p coefficients[I, p] x^a x^b,
+    (a, b) = index[p], c_I = extra_I - sum_J w_IJ x_IJ, g the gradient weights (P, d); one pass
+    per row, no per-pair temporaries."""
+    code, _, sf = kernel
+    out = np.empty(len(j))
+    runtime.in_threads(
+        _full_moment,
+        len(indptr) - 1,
+        indptr,
+        j,
+        np.ascontiguousarray(points),
+        volumes,
+        float(h),
+        code,
+        sf,
+        np.ascontiguousarray(index, dtype=np.int64),
+        np.ascontiguousarray(coefficients),
+        np.ascontiguousarray(extra),
+        gradient,
+        out,
+    )
+    return out
+
+
+@runtime.jit_kernel
+def _fourth_moments(lo, hi, indptr, j, pts, vol, h, code, sf, index, out):  # pragma: no cover
+    dim = pts.shape[1]
+    k = index.shape[0]
+    x = np.empty(dim)
+    mono = np.empty(k)
+    for i in range(lo, hi):
+        for e in range(indptr[i], indptr[i + 1]):
+            b = j[e]
+            r = _offset(pts, i, b, x)
+            base = vol[b] * (sf * _shape(r / h, code, dim)[1]) / (r * r)
+            for p in range(k):
+                mu = 1.0 if index[p, 0] == index[p, 1] else 2.0
+                mono[p] = mu * x[index[p, 0]] * x[index[p, 1]]
+            for p in range(k):
+                bp = base * mono[p]
+                for q in range(p, k):
+                    out[i, p, q] += bp * mono[q]
+        for p in range(k):
+            for q in range(p):
+                out[i, p, q] = out[i, q, p]
+
+
+@runtime.jit_kernel
+def _full_moment(
+    lo, hi, indptr, j, pts, vol, h, code, sf, index, coef, extra, grad, out
+):  # pragma: no cover - compiled
+    dim = pts.shape[1]
+    k = index.shape[0]
+    x = np.empty(dim)
+    corr = np.empty(dim)
+    for i in range(lo, hi):
+        for a in range(dim):
+            corr[a] = extra[i, a]
+        for e in range(indptr[i], indptr[i + 1]):
+            b = j[e]
+            r = _offset(pts, i, b, x)
+            quad = 0.0
+            for p in range(k):
+                quad += coef[i, p] * x[index[p, 0]] * x[index[p, 1]]
+            w = 2.0 * vol[b] * (sf * _shape(r / h, code, dim)[1]) / (r * r) * quad
+            out[e] = w
+            for a in range(dim):
+                corr[a] -= w * x[a]
+        for e in range(indptr[i], indptr[i + 1]):
+            for a in range(dim):
+                out[e] += corr[a] * grad[e, a]
+
+
 @runtime.jit_kernel
 def _moments(lo, hi, indptr, j, pts, vol, h, code, sf, gamma, first):  # pragma: no cover - compiled
     dim = pts.shape[1]
@@ -184,12 +304,13 @@ def _moments(lo, hi, indptr, j, pts, vol, h, code, sf, gamma, first):  # pragma:
 
 @runtime.jit_kernel
 def _normal_inverse(
-    lo, hi, indptr, j, pts, vol, h, code, sw, k, inv, ratio
+    lo, hi, indptr, j, pts, vol, h, code, sw, k, certify, inv, ratio
 ):  # pragma: no cover - compiled
     dim = pts.shape[1]
     x = np.empty(dim)
     phi = np.empty(k)
     a = np.empty((k, k))
+    c = np.empty((k, k))
     v = np.empty((k, k))
     for i in range(lo, hi):
         for m in range(k):
@@ -207,7 +328,7 @@ def _normal_inverse(
         for m in range(k):
             for q in range(m):
                 a[m, q] = a[q, m]
-        ratio[i] = _jacobi_inverse(a, v, inv[i])
+        ratio[i] = _certified_inverse(a, c, v, inv[i], certify)
 
 
 @runtime.jit_kernel

@@ -104,6 +104,59 @@ def _jacobi_inverse(a, v, out):  # pragma: no cover - compiled
     return low / top if top > 0.0 else 0.0
 
 
+@runtime.jit_helper
+def _certified_inverse(a, c, v, out, certify):  # pragma: no cover - compiled
+    """out (rows, k) gets the first rows of a^{-1} of a symmetric (k, k) ``a``; returns a lower
+    bound 1 / (|a|_F |a^{-1}|_F) of lambda_min / lambda_max where that bound is >= ``certify``
+    (a^{-1} from the Cholesky factor, in c), else lambda_min / lambda_max itself
+    (:func:`_jacobi_inverse`, which overwrites a and v): a check ``ratio >= certify`` gives the
+    Jacobi answer at a tenth of its cost where the matrix is well conditioned."""
+    k = a.shape[0]
+    frob = 0.0
+    for p in range(k):
+        for q in range(k):
+            c[p, q] = a[p, q]
+            frob += a[p, q] * a[p, q]
+    ok = frob > 0.0
+    for col in range(k):
+        if not ok:
+            break
+        pivot = c[col, col]
+        for m in range(col):
+            pivot -= c[col, m] * c[col, m]
+        if not pivot > 0.0:
+            ok = False
+            break
+        c[col, col] = np.sqrt(pivot)
+        for row in range(col + 1, k):
+            acc = c[row, col]
+            for m in range(col):
+                acc -= c[row, m] * c[col, m]
+            c[row, col] = acc / c[col, col]
+    if ok:
+        # v = L^{-1} (lower), a^{-1} = v^T v.
+        for col in range(k):
+            v[col, col] = 1.0 / c[col, col]
+            for row in range(col + 1, k):
+                acc = 0.0
+                for m in range(col, row):
+                    acc -= c[row, m] * v[m, col]
+                v[row, col] = acc / c[row, row]
+        inverse = 0.0
+        for p in range(k):
+            for q in range(k):
+                acc = 0.0
+                for r in range(max(p, q), k):
+                    acc += v[r, p] * v[r, q]
+                inverse += acc * acc
+                if p < out.shape[0]:
+                    out[p, q] = acc
+        bound = 1.0 / np.sqrt(frob * inverse)
+        if bound >= certify:
+            return bound
+    return _jacobi_inverse(a, v, out)
+
+
 @runtime.jit_kernel
 def _small_inverse(lo, hi, c, inv, rcond):  # pragma: no cover - compiled
     d = c.shape[1]
