@@ -386,3 +386,40 @@ def test_certified_inverse_decides_as_the_exact_ratio() -> None:
             )
         decided |= set((exact >= 1e-12).tolist())
     assert decided == {True, False}
+
+
+@pytest.mark.parametrize("cloud", CLOUDS, ids=IDS)
+@pytest.mark.parametrize("kernel", ["cubic", "wendland"])
+def test_cell_list_shepard_sums_match_the_trees_pairs(cloud, kernel: str) -> None:
+    # The cell list visits every pair the tree finds within 2h (ties at exactly 2h on the lattice
+    # add W = 0 either way) and each once per end.
+    from scipy.spatial import cKDTree
+
+    from anisph.core.compiled import shepard
+    from anisph.core.kernels import get_kernel
+
+    ker = get_kernel(kernel, cloud.dim)
+    h = 2.0 * cloud.spacing
+    code, scale = (0 if kernel == "cubic" else 1), ker.sigma / h**cloud.dim
+    half = cKDTree(cloud.points).query_pairs(ker.support * h, output_type="ndarray")
+    want, _ = shepard.shepard_sums(half, cloud.points, h, code, scale)
+    got, a, b = shepard.cell_shepard_sums(cloud.points, h, code, scale, ker.support)
+    np.testing.assert_allclose(got, want, rtol=1e-13)
+    assert (a, b) == (-1, -1)
+
+
+def test_cell_list_leaves_a_sparse_cloud_to_the_tree() -> None:
+    from anisph.core.compiled import shepard
+
+    points = np.array([[0.0, 0.0], [1e3, 0.0], [0.0, 1e3], [0.5, 0.5]])
+    assert shepard.cell_shepard_sums(points, 1.0, 0, 1.0, 2.0) is None
+    # The volumes are still the Shepard ones, from the tree's pairs: 1 / (W(0) + W(r)) for the
+    # two near particles, 1 / W(0) for the far ones.
+    from anisph.core.kernels import get_kernel
+
+    ker = get_kernel("cubic", 2)
+    volumes = anisph.core.cloud.shepard_volumes(points, 1.0)
+    near = 1.0 / (ker.value(0.0, 1.0) + ker.value(np.sqrt(0.5), 1.0))
+    np.testing.assert_allclose(
+        volumes, [near, 1 / ker.value(0.0, 1.0), 1 / ker.value(0.0, 1.0), near]
+    )

@@ -18,7 +18,7 @@ from scipy.spatial import Delaunay, QhullError, cKDTree
 from .blocks import pair_blocks
 from .cells import CellFaces
 from .compiled.shapes import kernel_code
-from .compiled.shepard import shepard_sums
+from .compiled.shepard import cell_shepard_sums, shepard_sums
 from .domains import Domain
 from .kernels import Kernel, get_kernel
 
@@ -472,9 +472,11 @@ def shepard_volumes(
 ) -> NDArray[np.float64]:
     """Shepard volumes: V_I = 1 / sum_J W(r_IJ, h), the sum including J = I.
 
-    One tree query of the unordered pairs within 2h; W is summed over them onto both ends, by the
-    compiled kernels for the built-in kernels (:func:`anisph.core.compiled.shepard.shepard_sums`),
-    without an ordered pair list.
+    With the compiled kernels and a built-in kernel, a cell list of side 2h
+    (:func:`anisph.core.compiled.shepard.cell_shepard_sums`: no pair list at all) where its grid
+    is not much larger than the cloud; else one tree query of the unordered pairs within 2h, W
+    summed over them onto both ends (compiled, :func:`anisph.core.compiled.shepard.shepard_sums`,
+    or numpy), without an ordered pair list.
 
     Parameters
     ----------
@@ -491,8 +493,16 @@ def shepard_volumes(
     if not (h > 0 and math.isfinite(h)):
         raise ValueError(f"h (smoothing length) must be positive and finite, got {h}")
     n = pts.shape[0]
-    half = cKDTree(pts).query_pairs(ker.support * h, output_type="ndarray")
     code = kernel_code(ker)
+    if code is not None:
+        cells = cell_shepard_sums(pts, h, code, ker.sigma / h ** pts.shape[1], ker.support)
+        if cells is not None:
+            total, a, b = cells
+            if a >= 0:
+                a, b = sorted((a, b))
+                raise ValueError(f"points: particles {a} and {b} coincide at {pts[a].tolist()}")
+            return 1.0 / (total + float(ker.value(0.0, h)))
+    half = cKDTree(pts).query_pairs(ker.support * h, output_type="ndarray")
     if code is not None:
         total, zero = shepard_sums(half, pts, h, code, ker.sigma / h ** pts.shape[1])
     else:

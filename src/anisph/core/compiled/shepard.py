@@ -1,5 +1,5 @@
-"""Shepard sums, compiled: sum_(J != I) W_IJ from the tree's unordered pairs
-(:func:`anisph.core.cloud.shepard_volumes`)."""
+"""Shepard sums, compiled: sum_(J != I) W_IJ from the tree's unordered pairs, or from a cell list
+without any pair list (:func:`anisph.core.cloud.shepard_volumes`)."""
 
 from __future__ import annotations
 
@@ -33,6 +33,92 @@ def shepard_sums(
     )
     found = [z for z in zero if z >= 0]
     return sums.sum(axis=0), min(found) if found else -1
+
+
+CELLS_PER_POINT = 4
+"""The cell list serves clouds whose grid of cells of side 2h over their bounding box has at most
+this many cells per point (else the tree's pairs: a sparse cloud in a wide box)."""
+
+
+def cell_shepard_sums(
+    points: NDArray[np.float64], h: float, code: int, scale: float, support: float
+) -> tuple[NDArray[np.float64], int, int] | None:
+    """sum_(J != I) W_IJ for every particle from a cell list of side ``support`` h (each particle
+    visits the 3^d cells around its own), and the first pair at distance 0 as (a, b) (-1, -1:
+    none); None where the grid would exceed :data:`CELLS_PER_POINT` cells per point.
+
+    Nothing pair-sized is stored, and each particle's sum is its own (no per-thread copies): at
+    1e6 particles in 2D at eta 2 the tree's 2.5e7 unordered pairs cost 0.4 GB and most of the time.
+    """
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    n, dim = pts.shape
+    side = float(support) * float(h)
+    low = pts.min(axis=0)
+    shape = np.floor((pts.max(axis=0) - low) / side).astype(np.int64) + 1
+    if float(np.prod(shape.astype(np.float64))) > CELLS_PER_POINT * n:
+        return None
+    cell = np.minimum(np.floor((pts - low) / side).astype(np.int64), shape - 1)
+    key = np.ravel_multi_index(tuple(cell.T), tuple(shape))
+    order = np.argsort(key, kind="stable")
+    starts = np.zeros(int(np.prod(shape)) + 1, dtype=np.int64)
+    np.cumsum(np.bincount(key, minlength=len(starts) - 1), out=starts[1:])
+    sums = np.zeros(n)
+    zero = np.full((n, 1), -1, dtype=np.int64)
+    runtime.in_threads(
+        _cell_shepard,
+        n,
+        pts,
+        cell,
+        shape,
+        starts,
+        order,
+        float(h),
+        side,
+        code,
+        float(scale),
+        sums,
+        zero,
+    )
+    hit = np.flatnonzero(zero[:, 0] >= 0)
+    if hit.size:
+        return sums, int(hit[0]), int(zero[hit[0], 0])
+    return sums, -1, -1
+
+
+@runtime.jit_kernel
+def _cell_shepard(
+    lo, hi, pts, cell, shape, starts, order, h, side, code, sw, sums, zero
+):  # pragma: no cover - compiled
+    dim = pts.shape[1]
+    x = np.empty(dim)
+    lower = np.empty(dim, dtype=np.int64)
+    span = np.empty(dim, dtype=np.int64)
+    at = np.empty(dim, dtype=np.int64)
+    for i in range(lo, hi):
+        total = 0.0
+        count = 1
+        for a in range(dim):
+            lower[a] = max(cell[i, a] - 1, 0)
+            span[a] = min(cell[i, a] + 1, shape[a] - 1) - lower[a] + 1
+            count *= span[a]
+        for c in range(count):
+            rest = c
+            flat = 0
+            for a in range(dim - 1, -1, -1):
+                at[a] = lower[a] + rest % span[a]
+                rest //= span[a]
+            for a in range(dim):
+                flat = flat * shape[a] + at[a]
+            for e in range(starts[flat], starts[flat + 1]):
+                b = order[e]
+                if b == i:
+                    continue
+                r = _offset(pts, i, b, x)
+                if r < side:
+                    if r == 0.0 and zero[i, 0] < 0:
+                        zero[i, 0] = b
+                    total += sw * _shape(r / h, code, dim)[0]
+        sums[i] = total
 
 
 @runtime.jit_kernel
