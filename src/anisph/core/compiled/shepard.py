@@ -64,10 +64,12 @@ def cell_shepard_sums(
     np.cumsum(np.bincount(key, minlength=len(starts) - 1), out=starts[1:])
     sums = np.zeros(n)
     zero = np.full((n, 1), -1, dtype=np.int64)
+    # The candidates read in cell order: contiguous points instead of a gather per distance.
     runtime.in_threads(
         _cell_shepard,
         n,
         pts,
+        np.ascontiguousarray(pts[order]),
         cell,
         shape,
         starts,
@@ -87,7 +89,7 @@ def cell_shepard_sums(
 
 @runtime.jit_kernel
 def _cell_shepard(
-    lo, hi, pts, cell, shape, starts, order, h, side, code, sw, sums, zero
+    lo, hi, pts, ordered, cell, shape, starts, order, h, side, code, sw, sums, zero
 ):  # pragma: no cover - compiled
     dim = pts.shape[1]
     x = np.empty(dim)
@@ -110,14 +112,17 @@ def _cell_shepard(
             for a in range(dim):
                 flat = flat * shape[a] + at[a]
             for e in range(starts[flat], starts[flat + 1]):
-                b = order[e]
-                if b == i:
-                    continue
-                r = _offset(pts, i, b, x)
-                if r < side:
-                    if r == 0.0 and zero[i, 0] < 0:
+                r2 = 0.0
+                for a in range(dim):
+                    x[a] = ordered[e, a] - pts[i, a]
+                    r2 += x[a] * x[a]
+                if r2 < side * side:
+                    b = order[e]
+                    if b == i:
+                        continue
+                    if r2 == 0.0 and zero[i, 0] < 0:
                         zero[i, 0] = b
-                    total += sw * _shape(r / h, code, dim)[0]
+                    total += sw * _shape(np.sqrt(r2) / h, code, dim)[0]
         sums[i] = total
 
 
