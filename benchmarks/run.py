@@ -12,7 +12,8 @@ are reported with each figure's ratio to the reference and its peak RSS per part
 - ``solve <solver>``: :func:`anisph.system.solvers.solve_linear` on the seed system (tol 1e-8);
   ``direct`` only while nnz <= ``--direct-max-nnz``;
 - ``end-to-end``: ``anisph.solve`` of the seed problem (``get_case("seed", tensor="N")``, in 3D
-  ``"seed-3d"``) on a lattice at each ``--etas`` value, default gradient and flux, tol 1e-8.
+  ``"seed-3d"``) on a lattice at each ``--etas`` value, the default scheme (named in the figure;
+  ``--schemes`` is the assembly stage's), default gradient and flux, tol 1e-8.
 
 Whether the numba kernels ran (:mod:`anisph.core.compiled`) is recorded in the JSON's ``meta``;
 compare with ``ANISPH_NUMBA=0 python -m benchmarks ...`` for the numpy/scipy path.
@@ -119,6 +120,7 @@ def end_to_end_worker(spec: dict) -> dict:
         out["timings"].append(sol.info["timings"])
         out["iterations"].append(sol.info["iterations"])
         out["solver"], out["nnz"] = sol.info["solver"], sol.info["nnz"]
+        out["scheme"] = sol.info["scheme"]
         out["matrix_free"] = sol.info["matrix_free"]
         out["e_p"] = float(anisph.errors(sol)["e_p"])
         del sol
@@ -272,7 +274,11 @@ def run_case(dim: int, n: int, args: argparse.Namespace, say: Reporter, task: Ta
                 {**base, "kind": "end-to-end", "eta": eta, "matrix_free": args.matrix_free}
             )
             stages = {k: statistics.median(t[k] for t in raw["timings"]) for k in raw["timings"][0]}
-            figure = "end-to-end" if args.matrix_free == "auto" else "end-to-end assembled"
+            # The scheme is the default's choice (full-moment on this M since c797652; lukyanov-vuik
+            # in the first release): named, so that figures of different schemes are not compared.
+            figure = f"end-to-end {raw['scheme']}" + (
+                "" if args.matrix_free == "auto" else " assembled"
+            )
             note(
                 row(
                     dim,
