@@ -130,3 +130,18 @@ def test_a_geometry_fixes_its_smoothing():
     problem = anisph.cases.get_case("seed").problem(cloud)
     with pytest.raises(ValueError, match="smoothing='uniform' conflicts with the geometry"):
         anisph.solve(problem, scheme="full-moment", geometry=geo, smoothing="uniform")
+
+
+@pytest.mark.parametrize("eta", [None, 2.0])
+def test_auto_solves_a_mildly_graded_cloud_at_each_schemes_eta(eta):
+    # A square filled at spacing 0.01 (1 + x^2), 2:1: its widest interior spacing is about 1.9 dx,
+    # where one length at full-moment's eta 1.3 leaves particles too few neighbours; "auto" must
+    # take variable lengths there and may keep one at eta 2 (where one length works).
+    cloud = anisph.fill(Box((0, 0), (1, 1)), lambda x: 0.01 * (1 + x[:, 0] ** 2), 0.3, 0)
+    problem = anisph.cases.get_case("seed").problem(cloud)
+    if eta is None:
+        with pytest.raises(ValueError, match="degenerate|singular"):
+            anisph.solve(problem, smoothing="uniform")
+    solution = anisph.solve(problem, eta=eta)
+    assert solution.info["scheme"] == "full-moment"
+    assert anisph.errors(solution)["e_p"] < 5e-3

@@ -26,9 +26,12 @@ SMOOTHINGS = ("uniform", "variable", "auto")
 DEFAULT_SMOOTHING = "auto"
 """The smoothing of every driver unless one is named."""
 
-VARIABLE_REACH = 1.5
+VARIABLE_REACH = 1.2
 """``"auto"`` takes variable smoothing lengths where the widest interior spacing exceeds this
-many times h = eta dx: the support 2h then spans less than 4/3 of it."""
+many times h = eta dx: the support 2h then spans less than 5/3 of it. Measured on filled squares
+graded 2:1 to 6:1 (widest 1.94-3.98 dx): one length fails from 1.94 at eta 1.3 and from 2.70 at
+eta 2 and works at 1.94 at eta 2; jittered lattices (0.3-0.45) reach 1.17-1.21
+(benchmarks/README.md)."""
 
 SPACING_NEIGHBOURS = {1: 3, 2: 9, 3: 27}
 """Particles (the particle included) whose mean volume gives its local spacing: a boundary
