@@ -57,6 +57,15 @@ and it is only the preconditioner (GMRES iterates on A itself). Against pyamg's 
 (R smoothed with A^T) it needs the same iterations within a few, at a cheaper setup
 (benchmarks/README.md, "Solver defaults")."""
 
+AMG_SMOOTHERS = (
+    ("gauss_seidel", {"sweep": "forward"}),
+    ("gauss_seidel", {"sweep": "backward"}),
+)
+"""Pre- and post-smoother of the hierarchy: one forward Gauss-Seidel sweep down, one backward up
+(a symmetric cycle with half of pyamg's default sweeps, which are symmetric both ways). 1e6 seed
+system (full-moment, eta 1.3, jitter 0.3, tol 1e-10): 36 iterations / 6.0 s against 37 / 8.3 s
+(benchmarks/README.md, "Solver defaults")."""
+
 AMG_CYCLE = "W"
 """Multigrid cycle of the preconditioner. The hierarchy on the filtered matrix is thin (operator
 complexity ~1.04), so a W-cycle costs about a V-cycle and holds the iteration count as N grows
@@ -336,6 +345,8 @@ def _amg(
         smooth=("jacobi", {"weighting": "local"}),
         improve_candidates=None,
         max_coarse=1000,
+        presmoother=AMG_SMOOTHERS[0],
+        postsmoother=AMG_SMOOTHERS[1],
     )
     # pyamg leaves the coarse operators and transfers in BSR format (1 x 1 blocks here), whose
     # Gauss-Seidel and products are slower than CSR's: 1e6 seed system, one W-cycle 0.25 s
