@@ -28,10 +28,9 @@ DEFAULT_SMOOTHING = "auto"
 
 VARIABLE_REACH = 1.2
 """``"auto"`` takes variable smoothing lengths where the widest interior spacing exceeds this
-many times h = eta dx: the support 2h then spans less than 5/3 of it. Measured on filled squares
-graded 2:1 to 6:1 (widest 1.94-3.98 dx): one length fails from 1.94 at eta 1.3 and from 2.70 at
-eta 2 and works at 1.94 at eta 2; jittered lattices (0.3-0.45) reach 1.17-1.21
-(benchmarks/README.md)."""
+many times h = eta dx: the support 2h then spans less than 5/3 of it. Chosen between the widest
+spacing of jittered lattices and that of the mildest graded cloud on which one length fails at
+full-moment's eta (benchmarks/README.md, issue 26's section)."""
 
 SPACING_NEIGHBOURS = {1: 3, 2: 9, 3: 27}
 """Particles (the particle included) whose mean volume gives its local spacing: a boundary

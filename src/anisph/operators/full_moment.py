@@ -32,10 +32,9 @@ from .positive import BoxBoundary
 
 ETA = 1.3
 """full-moment's own h / dx: its moments are exact on any support, and a smaller one averages
-the Hessian's variation over fewer neighbours: e_p falls about 2.2x from eta 2 to 1.3 at the same
-second order (2D and 3D, lattices and jitter 0.3-0.45, smooth heterogeneous M;
-benchmarks/README.md), with 0.43x the pairs. At eta 1 some corner particles of a jittered lattice
-have too few neighbours for the quadratic gradient."""
+the Hessian's variation over fewer neighbours, so e_p falls with eta at the same second order
+and with fewer pairs (theory §5.4; benchmarks/README.md, issue 28's section). At eta 1 some
+corner particles of a jittered lattice have too few neighbours for the quadratic gradient."""
 
 MOMENT_RCOND_MIN = 1e-10
 """Smallest accepted ratio of extreme eigenvalues of a particle's (symmetric) moment system."""

@@ -62,9 +62,8 @@ AMG_SMOOTHERS = (
     ("gauss_seidel", {"sweep": "backward"}),
 )
 """Pre- and post-smoother of the hierarchy: one forward Gauss-Seidel sweep down, one backward up
-(a symmetric cycle with half of pyamg's default sweeps, which are symmetric both ways). 1e6 seed
-system (full-moment, eta 1.3, jitter 0.3, tol 1e-10): 36 iterations / 6.0 s against 37 / 8.3 s
-(benchmarks/README.md, "Solver defaults")."""
+(a symmetric cycle with half of pyamg's default sweeps, which are symmetric both ways): about the
+same iterations for a quarter less time per cycle (benchmarks/README.md, "Solver defaults")."""
 
 AMG_CYCLE = "W"
 """Multigrid cycle of the preconditioner. The hierarchy on the filtered matrix is thin (operator
