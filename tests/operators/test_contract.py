@@ -168,3 +168,30 @@ def test_no_driver_names_a_scheme(path):
         and node.func.value.id == "info"
     ]
     assert not pops, f"{path} pops arrays out of info"
+
+
+def test_capabilities_refuse_a_non_positive_default_eta():
+    with pytest.raises(ValueError, match="default_eta must be positive"):
+        Capabilities(default_eta=0.0)
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_the_default_eta_is_the_schemes_own(scheme):
+    # solve() without an eta builds the pairs at the scheme's declared h / dx.
+    cloud = jitter(lattice((13, 13)), 0.2, seed=0)
+    own = get_scheme(scheme).capabilities.default_eta
+    assert anisph.Discretisation(scheme=scheme).eta_in_effect == own
+    assert anisph.Discretisation(scheme=scheme).geometry(cloud).eta == own
+
+
+def test_studies_share_one_geometry_per_eta():
+    from anisph.system.options import shared_geometries
+
+    cloud = lattice((9, 9))
+    discs = [anisph.Discretisation(scheme=s) for s in ("full-moment", "lukyanov-vuik", "mfdm")]
+    discs.append(anisph.Discretisation())  # auto without an eta: built at the solve
+    geometries = shared_geometries(cloud, discs)
+    etas = {get_scheme(s).capabilities.default_eta for s in ("full-moment", "lukyanov-vuik")}
+    assert set(geometries) == etas
+    assert all(g.eta == eta and g.cloud is cloud for eta, g in geometries.items())
+    assert geometries.get(discs[-1].eta_in_effect) is None
