@@ -305,8 +305,9 @@ def convergence_studies(
     ) as task:
         for n in lv:
             t0 = time.perf_counter()
-            eta = DEFAULT_ETA if template.eta is None else template.eta
-            cloud = level_cloud(first, n, distribution, seed, eta, template.kernel, volumes)
+            cloud = level_cloud(
+                first, n, distribution, seed, template.volume_eta, template.kernel, volumes
+            )
             geometries = shared_geometries(cloud, per_scheme)
             t_cloud = time.perf_counter() - t0
             k = 0

@@ -416,9 +416,8 @@ def irregularity_study(
             stability = n in stab_levels
             for a, s in clouds:
                 t0 = time.perf_counter()
-                eta = DEFAULT_ETA if template.eta is None else template.eta
                 cloud = irregular_cloud(
-                    obj, n, a, 0 if s is None else s, eta, template.kernel, volumes
+                    obj, n, a, 0 if s is None else s, template.volume_eta, template.kernel, volumes
                 )
                 geometries = shared_geometries(cloud, per_scheme.values())
                 problem = obj.problem(cloud)

@@ -40,20 +40,22 @@ MOMENT_RCOND_MIN = 1e-10
 """Smallest accepted ratio of extreme eigenvalues of a particle's (symmetric) moment system."""
 
 
-def _quadratic_monomials(
-    geometry: Geometry,
-) -> tuple[list[tuple[int, int]], list[NDArray[np.float64]]]:
-    """The index pairs (a, b), a <= b, and the per-pair monomials x^a x^b, each a contiguous (P,)
-    array (the numpy path)."""
+def _quadratic_monomials(geometry: Geometry) -> list[NDArray[np.float64]]:
+    """The per-pair monomials x^a x^b of :func:`_index`'s pairs, each a contiguous (P,) array
+    (the numpy path)."""
     x = geometry.pairs.x
     columns = [np.ascontiguousarray(x[:, a]) for a in range(geometry.dim)]
-    index = _index(geometry.dim)
-    return index, [columns[a] * columns[b] for a, b in index]
+    return [columns[a] * columns[b] for a, b in _index(geometry.dim)]
 
 
 def _index(dim: int) -> list[tuple[int, int]]:
     """The unknowns' index pairs (a, b), a <= b."""
     return list(combinations_with_replacement(range(dim), 2))
+
+
+def _multiplicity(index: list[tuple[int, int]]) -> NDArray[np.float64]:
+    """mu_ab: 1 on the diagonal, 2 off it (the unknown B_ab stands for B_ab and B_ba)."""
+    return np.array([1.0 if a == b else 2.0 for a, b in index])
 
 
 def _systems(geometry: Geometry, index: list[tuple[int, int]]) -> NDArray[np.float64]:
@@ -70,10 +72,10 @@ def _systems(geometry: Geometry, index: list[tuple[int, int]]) -> NDArray[np.flo
             kernel,
             np.array(index),
         )
-    _, monomials = _quadratic_monomials(geometry)
+    monomials = _quadratic_monomials(geometry)
     pairs = geometry.pairs
     base = geometry.vf / pairs.r**2
-    mult = np.array([1.0 if a == b else 2.0 for a, b in index])
+    mult = _multiplicity(index)
     k = len(index)
     # T^{abce} depends on the sorted index tuple only: 5 distinct sums in 2D, 15 in 3D.
     quartic: dict[tuple[int, ...], NDArray[np.float64]] = {}
@@ -100,7 +102,7 @@ def _solve_moments(
     if t.shape not in ((n, d, d), (d, d)):
         raise ValueError(f"tensors must have shape ({n}, {d}, {d}) or ({d}, {d}), got {t.shape}")
     system = _systems(geometry, index)
-    mult = np.array([1.0 if a == b else 2.0 for a, b in index])
+    mult = _multiplicity(index)
     k = len(index)
     if t.ndim == 2:
         rhs = np.broadcast_to(
@@ -109,7 +111,7 @@ def _solve_moments(
     else:
         rhs = np.stack([mult[p] * t[:, c, e] for p, (c, e) in enumerate(index)], axis=1)
 
-    bad = _ill_conditioned(system)
+    bad, inverse = _ill_conditioned(system)
     if bad.size:
         j = int(bad[0])
         raise ValueError(
@@ -121,13 +123,17 @@ def _solve_moments(
             f"{' ...' if bad.size > 10 else ''}. Increase eta or check the cloud for collinear "
             "particles."
         )
-    return np.linalg.solve(system, rhs[..., None])[..., 0]
+    return np.einsum("npq,nq->np", inverse, rhs)
 
 
-def _ill_conditioned(system: NDArray[np.float64]) -> NDArray[np.int64]:
-    """The particles whose lambda_min / lambda_max <= MOMENT_RCOND_MIN: eigenvalues only where
-    the bound lambda_min / lambda_max >= 1 / (|S|_F |S^{-1}|_F) does not clear them (a batched
-    inverse is a quarter of the cost of a batched eigvalsh)."""
+def _ill_conditioned(
+    system: NDArray[np.float64],
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """The particles whose lambda_min / lambda_max <= MOMENT_RCOND_MIN, and the inverses (N, k,
+    k): eigenvalues only where the bound lambda_min / lambda_max >= 1 / (|S|_F |S^{-1}|_F) does
+    not clear them (a batched inverse is a quarter of the cost of a batched eigvalsh, and the
+    solve reuses it)."""
+    inverse = None
     try:
         with np.errstate(all="ignore"):
             inverse = np.linalg.inv(system)
@@ -138,7 +144,11 @@ def _ill_conditioned(system: NDArray[np.float64]) -> NDArray[np.int64]:
     except np.linalg.LinAlgError:
         doubt = np.arange(len(system))
     lam = np.linalg.eigvalsh(system[doubt])
-    return doubt[~(lam[:, 0] > MOMENT_RCOND_MIN * lam[:, -1])]
+    bad = doubt[~(lam[:, 0] > MOMENT_RCOND_MIN * lam[:, -1])]
+    if inverse is None:
+        # LU found an exact zero pivot where the eigenvalues clear every system (round-off).
+        inverse = np.linalg.pinv(system)
+    return bad, inverse
 
 
 def moment_coefficients(geometry: Geometry, tensors: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -183,7 +193,7 @@ class FullMoment(Scheme):
         tensors = mobility.evaluate(geometry.cloud.points)
         index = _index(geometry.dim)
         sol = _solve_moments(geometry, tensors[0] if mobility.is_constant else tensors, index)
-        mult = np.array([1.0 if a == b else 2.0 for a, b in index])
+        mult = _multiplicity(index)
         extra = (
             np.zeros((geometry.n, geometry.dim))
             if mobility.is_constant
@@ -219,7 +229,7 @@ def _weights(
     :func:`anisph.core.compiled.geometry.full_moment_weights`."""
     pairs = geometry.pairs
     counts = pairs.counts
-    _, monomials = _quadratic_monomials(geometry)
+    monomials = _quadratic_monomials(geometry)
     # w_IJ = 2 V_J F_IJ / r^2 sum_(a<=b) mu_ab B_I,ab x^a x^b; pairs are sorted by I, so
     # per-particle values reach their pairs by np.repeat (a contiguous copy) rather than a
     # gather at pairs.i.

@@ -39,7 +39,7 @@ from ..cases.casefile.schema import (
     read_toml,
 )
 from ..cases.casefile.values import data_value, expression, top_case
-from ..core.cloud import DEFAULT_ETA, ParticleCloud
+from ..core.cloud import ParticleCloud
 from ..io.cornerpoint.grid import CornerPointGrid
 from ..io.fvca5 import BOUNDARY_VOLUMES, read_fvca5
 from ..io.grids import side_mask
@@ -218,7 +218,7 @@ def _part(
         raise type(exc)(f"{r.path}: {where} {source}: {exc}") from None
     if r.string(table, "volumes", where, ("given", "shepard")) == "shepard":
         arrays = {k: v for k, v in part.arrays.items() if k != "volumes"}
-        eta = DEFAULT_ETA if disc.eta is None else disc.eta
+        eta = disc.volume_eta
         part = Part(
             arrays=arrays,
             n=part.n,

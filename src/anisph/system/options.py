@@ -158,6 +158,13 @@ class Discretisation:
         return get_scheme(self.scheme).capabilities.default_eta
 
     @property
+    def volume_eta(self) -> float:
+        """h / dx of the Shepard volumes a study or case file gives its clouds: ``eta`` where one
+        is named, else the clouds' own :data:`anisph.core.cloud.DEFAULT_ETA` (volumes belong to
+        the cloud, not to a scheme's support)."""
+        return DEFAULT_ETA if self.eta is None else self.eta
+
+    @property
     def rows(self) -> str | None:
         """The Neumann rows in effect: ``neumann_rows``, or when that is None the scheme's own or
         else ``gradient``; None while the scheme is "auto" and none is named."""

@@ -134,8 +134,7 @@ def fvca5_report(
     say = reporter(progress)
 
     clouds_cache: dict[tuple[str, str], tuple[ParticleCloud, dict[float, Geometry]]] = {}
-    # The clouds' Shepard volumes: at the eta named, else the clouds' own.
-    volume_eta = DEFAULT_ETA if template.eta is None else template.eta
+    volume_eta = template.volume_eta
 
     def cloud_of(family: str, label: str, n: int) -> tuple[ParticleCloud, dict[float, Geometry]]:
         """The cloud and its Geometry per eta in effect (each scheme's own where none is named)."""

@@ -6,7 +6,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from ...core.cloud import DEFAULT_ETA, ParticleCloud, jitter, lattice, smooth_map
+from ...core.cloud import ParticleCloud, jitter, lattice, smooth_map
 from ...io.fvca5 import BOUNDARY_VOLUMES, read_fvca5
 from ...io.grids import SIDES, CartesianGrid
 from ...io.points import read_cloud
@@ -73,8 +73,7 @@ def cloud_from_table(
         text = f"{source} {value}"
     volumes = r.string(table, "volumes", where, ("given", "shepard"))
     if volumes == "shepard":
-        # The volumes' eta is the one named, else the clouds' own (not a scheme's support).
-        eta = DEFAULT_ETA if disc.eta is None else disc.eta
+        eta = disc.volume_eta
         cloud = cloud.with_shepard_volumes(eta, disc.kernel)
         text += f", Shepard volumes (eta={eta}, {disc.kernel_name})"
     return cloud, text, grid

@@ -63,7 +63,7 @@ def cell_shepard_sums(
     starts = np.zeros(int(np.prod(shape)) + 1, dtype=np.int64)
     np.cumsum(np.bincount(key, minlength=len(starts) - 1), out=starts[1:])
     sums = np.zeros(n)
-    zero = np.full((n, 1), -1, dtype=np.int64)
+    zero = np.full(n, -1, dtype=np.int64)
     # The candidates read in cell order: contiguous points instead of a gather per distance.
     runtime.in_threads(
         _cell_shepard,
@@ -81,9 +81,9 @@ def cell_shepard_sums(
         sums,
         zero,
     )
-    hit = np.flatnonzero(zero[:, 0] >= 0)
+    hit = np.flatnonzero(zero >= 0)
     if hit.size:
-        return sums, int(hit[0]), int(zero[hit[0], 0])
+        return sums, int(hit[0]), int(zero[hit[0]])
     return sums, -1, -1
 
 
@@ -120,8 +120,8 @@ def _cell_shepard(
                     b = order[e]
                     if b == i:
                         continue
-                    if r2 == 0.0 and zero[i, 0] < 0:
-                        zero[i, 0] = b
+                    if r2 == 0.0 and zero[i] < 0:
+                        zero[i] = b
                     total += sw * _shape(np.sqrt(r2) / h, code, dim)[0]
         sums[i] = total
 

@@ -119,25 +119,52 @@ def clipped_cells(
     # ratio from it: mirror that far (every particle, for a strong anisotropy).
     reach = spacing * np.sqrt(anisotropy)
     images, sources, faces = mirror_images(y, on_low, on_high, lo, hi, metric, reach)
-    allpts = np.vstack([y, images]) if len(images) else y
-    if d == 3:
-        allpts = allpts + JOGGLE * spacing * joggle(pts, sources, faces)
-    if progress is not None:
-        progress(f"voronoi: Delaunay of {len(allpts)} points ({len(images)} mirror images)")
-    tri = Delaunay(allpts, qhull_options="Qbb Qc Qz Q12" if d == 3 else "Qbb Qc Qz")
-    simplices = proper(allpts, tri.simplices, spacing)
-    a, b, area, moment = (dual_areas_2d if d == 2 else dual_areas_3d)(allpts, simplices)
+    a, b, area, moment = delaunay_faces(pts, y, images, sources, faces, spacing, progress)
     patches = box_patches(a, b, area, moment, n, pts, y, lo, hi, metric, boundary, on_low, on_high)
     keep = (a < n) & (b < n)
-    a, b, area = a[keep], b[keep], area[keep]
+    a, b = a[keep], b[keep]
     # A face between two particles on the same box face is cut in half by it (in quarters on an
     # edge): the diagram is symmetric about the face.
     shared = ((on_low[a] & on_low[b]) | (on_high[a] & on_high[b])).sum(axis=1)
-    area = area * 0.5**shared
+    return particle_cells(a, b, area[keep] * 0.5**shared, patches, len(images))
+
+
+def delaunay_faces(
+    pts: NDArray[np.float64],
+    y: NDArray[np.float64],
+    images: NDArray[np.float64],
+    sources: NDArray[np.int64],
+    walls: NDArray[np.int64],
+    spacing: float,
+    progress: Reporter | None = None,
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+    """The dual faces (a, b, area, moment) of the Delaunay triangulation of the points ``y`` and
+    their mirror ``images`` (image k of particle ``sources[k]`` across wall ``walls[k]``): in 3D
+    triangulated jogged (:func:`joggle`), the faces those of the exact points."""
+    allpts = np.vstack([y, images]) if len(images) else y
+    if y.shape[1] == 3:
+        allpts = allpts + JOGGLE * spacing * joggle(pts, sources, walls)
+    if progress is not None:
+        progress(f"voronoi: Delaunay of {len(allpts)} points ({len(images)} mirror images)")
+    d = y.shape[1]
+    tri = Delaunay(allpts, qhull_options="Qbb Qc Qz Q12" if d == 3 else "Qbb Qc Qz")
+    simplices = proper(allpts, tri.simplices, spacing)
+    return (dual_areas_2d if d == 2 else dual_areas_3d)(allpts, simplices)
+
+
+def particle_cells(
+    a: NDArray[np.int64],
+    b: NDArray[np.int64],
+    area: NDArray[np.float64],
+    patches: Patches,
+    images: int,
+) -> Cells:
+    """The :class:`Cells` of the faces a-b between particles with their areas: faces below
+    AREA_FLOOR of the mean area (round-off of the triangulation) dropped."""
     mean_area = float(np.mean(np.abs(area))) if len(area) else 1.0
     smallest = float(area.min() / mean_area) if len(area) else 0.0
     live = area > AREA_FLOOR * mean_area
-    return Cells(a[live], b[live], area[live], None, patches, len(images), smallest, "delaunay")
+    return Cells(a[live], b[live], area[live], None, patches, images, smallest, "delaunay")
 
 
 def lattice_cells(

@@ -21,22 +21,18 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
-from scipy.spatial import Delaunay, cKDTree
+from scipy.spatial import cKDTree
 
 from ...core.cloud import ParticleCloud
 from ...core.domains import Domain, Facets, Tangents
 from ...core.progress import Reporter
 from ..frame import box_faces
 from .cells import (
-    AREA_FLOOR,
-    JOGGLE,
     MIRROR_LAYERS,
     NEAR_PLANE,
     Cells,
-    dual_areas_2d,
-    dual_areas_3d,
-    joggle,
-    proper,
+    delaunay_faces,
+    particle_cells,
 )
 from .patches import Patches, nearest_on_walls
 
@@ -218,26 +214,14 @@ def domain_cells(
         _, first = np.unique(key, axis=0, return_index=True)
         first = np.sort(first)
         src, wall, images = src[first], wall[first], images[first]
-    allpts = np.vstack([y, images])
-    if d == 3:
-        allpts = allpts + JOGGLE * spacing_y * joggle(pts, src, wall)
-    if progress is not None:
-        progress(f"voronoi: Delaunay of {len(allpts)} points ({len(images)} mirror images)")
-    tri = Delaunay(allpts, qhull_options="Qbb Qc Qz Q12" if d == 3 else "Qbb Qc Qz")
-    simplices = proper(allpts, tri.simplices, spacing_y)
-    a, b, area, moment = (dual_areas_2d if d == 2 else dual_areas_3d)(allpts, simplices)
+    a, b, area, moment = delaunay_faces(pts, y, images, src, wall, spacing_y, progress)
     patches = wall_patches(
         a, b, area, moment, pts, y, metric, domain, incidence, wall, images, spacing
     )
     keep = (a < n) & (b < n)
-    a, b, area = a[keep], b[keep], area[keep]
+    a, b = a[keep], b[keep]
     shared = np.asarray(incidence[a].multiply(incidence[b]).sum(axis=1)).ravel()
-    area = area * 0.5**shared
-    mean_area = float(np.mean(np.abs(area))) if len(area) else 1.0
-    smallest = float(area.min() / mean_area) if len(area) else 0.0
-    live = area > AREA_FLOOR * mean_area
-    cells = Cells(a[live], b[live], area[live], None, patches, len(images), smallest, "delaunay")
-    return cells, incidence
+    return particle_cells(a, b, area[keep] * 0.5**shared, patches, len(images)), incidence
 
 
 def wall_patches(
