@@ -9,7 +9,9 @@
 - ``full-moment uniform`` / ``full-moment variable``: the assembly of full-moment (seed tensor,
   from scratch) on a jittered lattice of about ``--voronoi`` particles with one smoothing length
   (the compiled kernels) and with one per particle (:mod:`anisph.core.smoothing`, the numpy
-  paths), and their ratio.
+  paths), and their ratio; ``full-moment variable: the lengths``: the variable lengths themselves
+  (spacing, floor and the check of every particle's quadratic fit, computed before the
+  assembly's timer starts), at eta 1.3 on the same cloud.
 
 Medians of ``--repeats`` runs, each figure in a fresh worker process (its own peak RSS).
 Usage::
@@ -55,6 +57,17 @@ def worker(spec: dict) -> dict:
             times.append(time.perf_counter() - t0)
         return {"n": cloud.n, "time": times, "rss_peak_mb": peak_rss_mb()}
     case = anisph.cases.get_case("seed")
+    if spec["stage"] == "lengths":
+        from anisph.core.kernels import get_kernel
+        from anisph.core.smoothing import smoothing_lengths
+
+        side = int(round(spec["n"] ** 0.5))
+        cloud = anisph.jitter(anisph.lattice((side, side)), 0.3, seed=0)
+        for _ in range(spec["repeats"]):
+            t0 = time.perf_counter()
+            smoothing_lengths(cloud, 1.3, get_kernel("cubic", 2))
+            times.append(time.perf_counter() - t0)
+        return {"n": cloud.n, "time": times, "rss_peak_mb": peak_rss_mb()}
     if spec["stage"] == "smoothing":
         side = int(round(spec["n"] ** 0.5))
         cloud = anisph.jitter(anisph.lattice((side, side)), 0.3, seed=0)
@@ -108,6 +121,8 @@ def main(argv: list[str] | None = None) -> int:
             "full-moment variable",
             {"stage": "smoothing", "smoothing": "variable", "n": int(args.voronoi)},
         ),
+        # The lengths are the geometry's, computed before the assembly's timer starts.
+        ("full-moment variable: the lengths", {"stage": "lengths", "n": int(args.voronoi)}),
     ]
     rows = []
     for figure, spec in specs:

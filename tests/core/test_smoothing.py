@@ -7,12 +7,22 @@ import warnings
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 import anisph
 from anisph.analysis.convergence import fit_rate
 from anisph.core.domains import Box
+from anisph.core.kernels import get_kernel
 from anisph.core.neighbours import variable_pairs
-from anisph.core.smoothing import SPACING_NEIGHBOURS, check_smoothing, resolve, smoothing_lengths
+from anisph.core.smoothing import (
+    GROWTH,
+    RCOND_FIT,
+    SPACING_NEIGHBOURS,
+    check_smoothing,
+    fit_rcond,
+    resolve,
+    smoothing_lengths,
+)
 from anisph.core.sph import Geometry
 
 
@@ -79,7 +89,7 @@ def test_pair_kernels_are_symmetric_and_sums_exact_for_quadratics():
 
 def test_smoothing_lengths_follow_the_grading():
     cloud = graded(0.01)
-    h = smoothing_lengths(cloud, 2.0, 2.0)
+    h = smoothing_lengths(cloud, 2.0, get_kernel("cubic", 2))
     x = cloud.points[:, 0]
     fine = np.median(h[(x < 0.1) & ~cloud.boundary])
     coarse = np.median(h[(x > 0.9) & ~cloud.boundary])
@@ -91,7 +101,7 @@ def test_every_support_reaches_the_nearest_neighbours_even_at_small_eta():
     # eta s_I alone leaves a corner's quarter cell 4 neighbours at eta 1; the floor r_I / support
     # keeps SPACING_NEIGHBOURS - 1 of them within 2 h_I at any eta.
     cloud = graded(0.01)
-    h = smoothing_lengths(cloud, 0.5, 2.0)
+    h = smoothing_lengths(cloud, 0.5, get_kernel("cubic", 2))
     d = np.linalg.norm(cloud.points[:, None, :] - cloud.points[None, :, :], axis=2)
     inside = (d <= 2.0 * h[:, None] * (1 + 1e-12)).sum(axis=1) - 1
     assert inside.min() >= SPACING_NEIGHBOURS[2] - 1
@@ -103,8 +113,10 @@ def test_auto_keeps_one_length_on_a_jittered_lattice_and_grades_a_graded_cloud()
     assert resolve("uniform", graded(0.01), 2.0) == "uniform"
     with pytest.raises(ValueError, match="smoothing must be one of"):
         check_smoothing("adaptive")
-    with pytest.raises(ValueError, match="resolve 'auto'"):
-        Geometry(graded(0.05), 2.0, smoothing="auto")
+    jittered = anisph.jitter(anisph.lattice((31, 31)), 0.3)
+    auto = Geometry(jittered, 1.3, smoothing="auto")
+    assert auto.smoothing == "uniform"
+    assert len(auto.pairs) == len(Geometry(jittered, 1.3).pairs)
 
 
 def test_graded_cloud_converges_where_one_length_fails():
@@ -145,3 +157,85 @@ def test_auto_solves_a_mildly_graded_cloud_at_each_schemes_eta(eta):
     solution = anisph.solve(problem, eta=eta)
     assert solution.info["scheme"] == "full-moment"
     assert anisph.errors(solution)["e_p"] < 5e-3
+
+
+SPE9_LAYERS = (20, 15, 26, 15, 16, 14, 8, 8, 18, 12, 19, 18, 20, 50, 100)
+"""SPE9's layer thicknesses, ft."""
+
+
+def layers(nx: int, aspect: float = 10.0, cycle: tuple[float, ...] = SPE9_LAYERS):
+    """Cell centres of nx columns by layers aspect times thinner (on average) than the columns
+    are wide, the thicknesses cycling through ``cycle``, with particles on the boundary of the
+    unit square: the nearest neighbours of a particle all lie in its column."""
+    t = np.resize(np.asarray(cycle, dtype=float), int(round(aspect * nx)))
+    y = np.concatenate([[0.0], np.cumsum(t / t.sum())])
+    yc = np.concatenate([[0.0], 0.5 * (y[:-1] + y[1:]), [1.0]])
+    xc = np.concatenate([[0.0], (np.arange(nx) + 0.5) / nx, [1.0]])
+
+    def dual(c):
+        return np.diff(np.concatenate([[c[0]], 0.5 * (c[1:] + c[:-1]), [c[-1]]]))
+
+    x, y = (a.ravel() for a in np.meshgrid(xc, yc, indexing="ij"))
+    volumes = np.outer(dual(xc), dual(yc)).ravel()
+    keep = volumes > 0
+    boundary = (x == 0) | (x == 1) | (y == 0) | (y == 1)
+    return anisph.ParticleCloud(
+        np.column_stack([x, y])[keep], volumes=volumes[keep], boundary=boundary[keep]
+    )
+
+
+def test_lengths_grow_until_no_fit_is_degenerate():
+    # 10:1 layers: the spacing and the floor reach only the particle's own column, where the
+    # quadratic fit has no x^2 or xy term; those lengths grow by GROWTH until every fit is
+    # well posed.
+    cloud = layers(8)
+    kernel = get_kernel("cubic", 2)
+    distance, nearest = cKDTree(cloud.points).query(cloud.points, k=SPACING_NEIGHBOURS[2])
+    spacing = np.sqrt(cloud.volumes[nearest].mean(axis=1))
+    start = np.maximum(1.3 * spacing, distance[:, -1] / kernel.support)
+    degenerate = fit_rcond(cloud, start, kernel, np.arange(cloud.n)) < RCOND_FIT
+    assert degenerate.mean() > 0.5
+    h = smoothing_lengths(cloud, 1.3, kernel)
+    assert (fit_rcond(cloud, h, kernel, np.arange(cloud.n)) >= RCOND_FIT).all()
+    steps = np.log(h / start) / np.log(GROWTH)
+    np.testing.assert_allclose(steps, np.round(steps), atol=1e-9)
+    # Only a degenerate fit grows its length (a neighbour's growth may also mend one).
+    assert (steps[~degenerate] == 0).all()
+    assert (steps[degenerate] >= 1).mean() > 0.9
+
+
+def test_auto_takes_variable_lengths_where_one_length_leaves_fits_degenerate():
+    cloud = layers(8, cycle=(1.0,))
+    with pytest.raises(ValueError, match="degenerate neighbours.*smoothing='variable'"):
+        Geometry(cloud, 1.3).gradient_weights  # noqa: B018
+    geo = Geometry(cloud, 1.3, smoothing="auto")
+    # The cheap rule (the widest spacing) keeps one length; the pairs say otherwise.
+    assert resolve("auto", cloud, 1.3) == "uniform"
+    assert geo.smoothing == "variable"
+    assert geo.h_particles is not None and geo.h == geo.h_particles.max()
+    x = cloud.points
+    p = 1.0 + x[:, 0] - 2.0 * x[:, 1] + 3.0 * x[:, 0] ** 2 - x[:, 0] * x[:, 1]
+    exact = np.column_stack([1.0 + 6.0 * x[:, 0] - x[:, 1], -2.0 - x[:, 0]])
+    np.testing.assert_allclose(geo.gradient(p), exact, atol=1e-7)
+
+
+@pytest.mark.parametrize(
+    "scheme, columns",
+    [
+        ("full-moment", (8, 16, 32)),
+        pytest.param("lukyanov-vuik", (16, 32, 64), marks=pytest.mark.slow),
+        pytest.param("mfdm", (16, 32, 64), marks=pytest.mark.slow),
+    ],
+)
+def test_layered_anisotropic_cloud_converges_at_second_order(scheme, columns):
+    # Issue 26: cells 10:1 in plan against thickness, layer thicknesses varying 1:12 as in
+    # SPE9, the seed problem, each consistent scheme on its default lengths. lukyanov-vuik's and
+    # mfdm's errors settle into their rate from 16 columns on (benchmarks/README.md).
+    case = anisph.cases.get_case("seed")
+    spacings, errors = [], []
+    for nx in columns:
+        solution = anisph.solve(case.problem(layers(nx)), scheme=scheme, solver="direct")
+        assert solution.info["smoothing"] == "variable"
+        spacings.append(1.0 / nx)
+        errors.append(anisph.errors(solution)["e_p"])
+    assert fit_rate(spacings, errors)[1] >= 1.8

@@ -3,13 +3,16 @@
 
 ``"uniform"``: h = eta dx everywhere (dx the cloud's spacing). ``"variable"``: h_I = eta s_I with
 s_I = (mean of V_J over the SPACING_NEIGHBOURS nearest particles J, I included)^(1/d), the local
-spacing the volumes give, and no shorter than the support needs to reach those neighbours
-(:func:`smoothing_lengths`); a pair's kernel takes h_IJ = (h_I + h_J) / 2, so that W_IJ = W_JI and
-every pair sum stays symmetric. ``"auto"`` takes "variable" where one smoothing length would leave
-the coarsest particles without neighbours: where the widest interior spacing V_I^(1/d) exceeds
-VARIABLE_REACH max(eta, 1) dx (a strongly graded cloud, :func:`graded`); else "uniform", which
-keeps the compiled kernels and, on a mildly graded cloud, the smaller error (its h is smaller
-where the cloud is coarse).
+spacing the volumes give, no shorter than the support needs to reach those neighbours, and grown
+where they are still degenerate for a quadratic fit (a thin layer under wide cells, the edge of a
+grid whose cells are 10:1; :func:`smoothing_lengths`); a pair's kernel takes h_IJ = (h_I + h_J) /
+2, so that W_IJ = W_JI and every pair sum stays symmetric. ``"auto"`` takes "variable" where one
+smoothing length would leave the coarsest particles without neighbours: where the widest interior
+spacing V_I^(1/d) exceeds VARIABLE_REACH max(eta, 1) dx (a strongly graded cloud, :func:`graded`,
+decided here by :func:`resolve`), or, at eta >= 1, where one length leaves some particle's
+quadratic fit singular (decided on the pairs by :class:`~anisph.core.sph.Geometry`); else
+"uniform", which keeps the compiled kernels and, on a mildly graded cloud, the smaller error (its
+h is smaller where the cloud is coarse).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from .cloud import ParticleCloud
+from .kernels import Kernel
 
 SMOOTHINGS = ("uniform", "variable", "auto")
 """The smoothing lengths a :class:`~anisph.core.sph.Geometry` takes (module docstring)."""
@@ -35,6 +39,19 @@ full-moment's eta (benchmarks/README.md, issue 26's section)."""
 SPACING_NEIGHBOURS = {1: 3, 2: 9, 3: 27}
 """Particles (the particle included) whose mean volume gives its local spacing: a boundary
 particle's half cell counts with its neighbours' whole ones."""
+
+
+GROWTH = 1.25
+"""Factor by which :func:`smoothing_lengths` lengthens h_I, step by step, while the particle's
+neighbours are degenerate."""
+
+GROWTH_STEPS = 16
+"""Most lengthening steps (1.25^16 = 35: a layer 35 times thinner than its cells are wide)."""
+
+RCOND_FIT = 1e-8
+"""lambda_min / lambda_max of the quadratic fit's normal matrix (offsets over h_I) below which
+:func:`smoothing_lengths` lengthens h_I: 1e4 times the geometry's failure threshold, so that a
+grown support is well posed, not merely non-singular; a full support's ratio is 1e-2."""
 
 
 def check_smoothing(smoothing: str) -> str:
@@ -70,14 +87,63 @@ def graded(widest: float, eta: float) -> bool:
     return widest > VARIABLE_REACH * max(eta, 1.0)
 
 
-def smoothing_lengths(cloud: ParticleCloud, eta: float, support: float) -> NDArray[np.float64]:
-    """h_I = max(eta s_I, r_I / support), (N,): eta times the local spacing s_I = (mean of V_J
-    over the SPACING_NEIGHBOURS nearest particles J, I included)^(1/d), at least so long that the
-    support reaches the particle's SPACING_NEIGHBOURS - 1 nearest neighbours (r_I the distance to
-    the farthest of them): a corner's quarter cell would otherwise leave it too few for a
-    quadratic fit at small eta."""
+def smoothing_lengths(cloud: ParticleCloud, eta: float, kernel: Kernel) -> NDArray[np.float64]:
+    """h_I, (N,): max(eta s_I, r_I / support), then times GROWTH while the particle's quadratic
+    fit is degenerate.
+
+    s_I = (mean of V_J over the SPACING_NEIGHBOURS nearest particles J, I included)^(1/d) is the
+    local spacing; r_I the distance to the farthest of those neighbours, so that the support
+    reaches them (a corner's quarter cell would otherwise keep too few for a quadratic fit at
+    small eta). Then, at most GROWTH_STEPS times, every particle whose normal matrix
+    A_I = sum_J V_J W(r_IJ, h_IJ) phi_IJ phi_IJ^T, phi_IJ = (s, s_a s_b for a <= b), s = x_IJ /
+    h_I, has lambda_min / lambda_max < RCOND_FIT takes h_I <- GROWTH h_I: where the nearest
+    neighbours all lie in one plane (a thin layer's cells beside thick ones, a grid's edge) the
+    support grows until it reaches out of it. Only those particles' rows are searched again.
+    """
     reach, spacing = _nearest(cloud)
-    return np.maximum(eta * spacing, reach / support)
+    h = np.maximum(eta * spacing, reach / kernel.support)
+    rows = np.arange(cloud.n)
+    for _ in range(GROWTH_STEPS):
+        rows = rows[~(fit_rcond(cloud, h, kernel, rows) >= RCOND_FIT)]
+        if not len(rows):
+            break
+        h[rows] *= GROWTH
+    return h
+
+
+def fit_rcond(
+    cloud: ParticleCloud, h: NDArray[np.float64], kernel: Kernel, rows: NDArray[np.int64]
+) -> NDArray[np.float64]:
+    """lambda_min / lambda_max of the quadratic fit's normal matrix A_I of each particle in
+    ``rows`` (:func:`smoothing_lengths`), at the pairs r_IJ < support (h_I + h_J) / 2; 0 where
+    A_I vanishes."""
+    pts, d = cloud.points, cloud.dim
+    # A pair within support h_IJ of I lies within support (h_I + max h) / 2 of it.
+    balls = cKDTree(pts).query_ball_point(
+        pts[rows], 0.5 * kernel.support * (h[rows] + h.max()), return_sorted=False
+    )
+    counts = np.fromiter((len(b) for b in balls), dtype=np.int64, count=len(rows))
+    row = np.repeat(np.arange(len(rows)), counts)
+    other = np.concatenate([np.asarray(b, dtype=np.int64) for b in balls])
+    i = rows[row]
+    x = pts[other] - pts[i]
+    r = np.sqrt(np.einsum("pk,pk->p", x, x))
+    h_pair = 0.5 * (h[i] + h[other])
+    keep = (r > 0) & (r < kernel.support * h_pair)
+    row, other, i, x, r, h_pair = row[keep], other[keep], i[keep], x[keep], r[keep], h_pair[keep]
+    omega = cloud.volumes[other] * kernel.value(r, h_pair)
+    s = x / h[i][:, None]
+    phi = [s[:, a] for a in range(d)] + [s[:, a] * s[:, b] for a in range(d) for b in range(a, d)]
+    k = len(phi)
+    normal = np.empty((len(rows), k, k))
+    for m in range(k):
+        wphi = omega * phi[m]
+        for q in range(m, k):
+            normal[:, m, q] = np.bincount(row, wphi * phi[q], minlength=len(rows))
+            normal[:, q, m] = normal[:, m, q]
+    lam = np.linalg.eigvalsh(normal)
+    top = np.where(lam[:, -1] > 0, lam[:, -1], 1.0)
+    return np.where(lam[:, -1] > 0, lam[:, 0] / top, 0.0)
 
 
 def _nearest(cloud: ParticleCloud) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

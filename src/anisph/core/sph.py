@@ -31,7 +31,7 @@ from .compiled.inverses import small_inverse
 from .compiled.shapes import kernel_code
 from .kernels import DEFAULT_KERNEL, Kernel, get_kernel
 from .neighbours import Pairs, neighbour_pairs, variable_pairs
-from .smoothing import check_smoothing, smoothing_lengths
+from .smoothing import check_smoothing, resolve, smoothing_lengths
 from .tensors import pair_tensor_products
 
 RCOND_MIN = 1e-8
@@ -115,11 +115,14 @@ class Geometry:
         the corrected SPH gradient V_J C_I^{-T} g_IJ of the talk, exact for linear p, or the
         least-squares fit of gradient and Hessian (:attr:`least_squares_gradient_weights`), exact
         for quadratic p, which keeps the correction terms consistent next to a truncated support.
-    smoothing : "uniform" (default) or "variable" (:mod:`anisph.core.smoothing`)
+    smoothing : "uniform" (default), "variable" or "auto" (:mod:`anisph.core.smoothing`)
         One smoothing length h = eta dx, or one per particle, h_I = eta s_I from its local
         spacing (:attr:`h_particles`), each pair's kernel at h_IJ = (h_I + h_J) / 2 and the pairs
         those with r_IJ < 2 h_IJ; ``h`` is then the largest h_I. The compiled pair kernels
-        take one h: variable lengths run on the numpy paths.
+        take one h: variable lengths run on the numpy paths. "auto": variable where the
+        cloud's widest spacing asks for it (:func:`~anisph.core.smoothing.resolve`), and also,
+        at eta >= 1, where one length leaves a particle's quadratic fit degenerate (decided on
+        the pairs, :attr:`pairs`); :attr:`smoothing` says which.
     """
 
     def __init__(
@@ -137,17 +140,44 @@ class Geometry:
         self.cloud = cloud
         self.eta = _check_eta(eta)
         self.kernel = get_kernel(kernel, cloud.dim)
-        if check_smoothing(smoothing) == "auto":
-            raise ValueError("smoothing: a Geometry takes 'uniform' or 'variable' (resolve 'auto')")
-        self.smoothing = smoothing
-        self.h_particles: NDArray[np.float64] | None = None
-        if smoothing == "variable":
-            self.h_particles = smoothing_lengths(cloud, self.eta, self.kernel.support)
-            self.h_particles.flags.writeable = False
-            self.h = float(self.h_particles.max())
-        else:
-            self.h = self.eta * cloud.spacing
+        # "auto" may still switch to variable lengths once the pairs show degenerate neighbours;
+        # a support below 2 dx (eta < 1) is a chosen nearest-neighbour stencil, which stays.
+        self._may_grow = check_smoothing(smoothing) == "auto" and self.eta >= 1.0
+        self._set_lengths(resolve(smoothing, cloud, self.eta))
         self.gradient_method = gradient
+
+    def _set_lengths(self, smoothing: str) -> None:
+        self._smoothing = smoothing
+        self._h_particles: NDArray[np.float64] | None = None
+        if smoothing == "variable":
+            self._h_particles = smoothing_lengths(self.cloud, self.eta, self.kernel)
+            self._h_particles.flags.writeable = False
+            self._h = float(self._h_particles.max())
+        else:
+            self._h = self.eta * self.cloud.spacing
+
+    def _settled(self) -> None:
+        # "auto" decides on the pairs: every reader of the lengths waits for them.
+        if self._may_grow:
+            self.pairs  # noqa: B018
+
+    @property
+    def smoothing(self) -> str:
+        """ "uniform" or "variable": the smoothing lengths in effect."""
+        self._settled()
+        return self._smoothing
+
+    @property
+    def h(self) -> float:
+        """The smoothing length, the largest h_I with variable lengths."""
+        self._settled()
+        return self._h
+
+    @property
+    def h_particles(self) -> NDArray[np.float64] | None:
+        """h_I (N,) with variable lengths, else None."""
+        self._settled()
+        return self._h_particles
 
     def __repr__(self) -> str:
         return (
@@ -196,10 +226,25 @@ class Geometry:
 
     @cached_property
     def pairs(self) -> Pairs:
-        """Ordered neighbour pairs with r_IJ < 2h (2 h_IJ with variable smoothing lengths)."""
-        if self.h_particles is not None:
-            return variable_pairs(self.cloud.points, self.kernel.support * self.h_particles)
-        return neighbour_pairs(self.cloud.points, self.kernel.support * self.h)
+        """Ordered neighbour pairs with r_IJ < 2h (2 h_IJ with variable smoothing lengths).
+
+        With ``smoothing="auto"`` resolved to one length, the quadratic fit's normal matrices are
+        formed here (and kept for :attr:`least_squares_gradient_weights`): where one of them is
+        degenerate the geometry takes variable lengths instead (``smoothing`` becomes
+        "variable"), before anything has used the pairs.
+        """
+        may_grow, self._may_grow = self._may_grow, False
+        if self._h_particles is None:
+            pairs = neighbour_pairs(self.cloud.points, self.kernel.support * self._h)
+            if not may_grow:
+                return pairs
+            fit = self._least_squares_fit(pairs)
+            if (fit[1] >= RCOND_MIN_LSQ).all():
+                self.__dict__["_fit"] = fit
+                return pairs
+            self._set_lengths("variable")
+        assert self._h_particles is not None
+        return variable_pairs(self.cloud.points, self.kernel.support * self._h_particles)
 
     @cached_property
     def h_pairs(self) -> float | NDArray[np.float64]:
@@ -343,6 +388,57 @@ class Geometry:
             )
         return self._corrected_x(self.vf)
 
+    def _least_squares_fit(self, pairs: Pairs) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The first d rows of A_I^{-1} (N, d, k; NaN where A_I is singular) and lambda_min /
+        lambda_max of A_I (N,) on ``pairs`` (:attr:`least_squares_gradient_weights`)."""
+        d = self.dim
+        kernel = self.fused_kernel()
+        if kernel is not None:
+            return least_squares_inverse_rows(
+                pairs.indptr,
+                pairs.j,
+                self.cloud.points,
+                self.cloud.volumes,
+                self.h,
+                kernel,
+                RCOND_MIN_LSQ,
+            )
+        omega, phi, _ = self._fit_terms(pairs)
+        k = len(phi)
+        normal = np.empty((self.n, k, k))
+        for m in range(k):
+            wphi = omega * phi[m]
+            for q in range(m, k):
+                normal[:, m, q] = row_sums(pairs, wphi * phi[q])
+                normal[:, q, m] = normal[:, m, q]
+        lam = np.linalg.eigvalsh(normal)
+        top = np.where(lam[:, -1] > 0, lam[:, -1], 1.0)
+        rcond = np.where(lam[:, -1] > 0, lam[:, 0] / top, 0.0)
+        inv = np.full((self.n, d, k), np.nan)
+        good = rcond > 0
+        inv[good] = np.linalg.inv(normal[good])[:, :d, :]
+        return inv, rcond
+
+    def _fit_terms(
+        self, pairs: Pairs
+    ) -> tuple[NDArray[np.float64], list[NDArray[np.float64]], float | NDArray[np.float64]]:
+        """V_J W_IJ, the monomials phi_IJ (k arrays of (P,)) and h_I per pair (or h), on
+        ``pairs`` (which may not yet be :attr:`pairs`)."""
+        d = self.dim
+        hp = self.h_particles
+        h_rows: float | NDArray[np.float64] = self.h if hp is None else hp[pairs.i]
+        h_pair = self.h if hp is None else 0.5 * (hp[pairs.i] + hp[pairs.j])
+        omega = self.cloud.volumes[pairs.j] * self.kernel.value(pairs.r, h_pair)
+        s = pairs.x / (h_rows[:, None] if isinstance(h_rows, np.ndarray) else h_rows)
+        phi = [s[:, a] for a in range(d)] + [
+            s[:, a] * s[:, b] for a in range(d) for b in range(a, d)
+        ]
+        return omega, phi, h_rows
+
+    @cached_property
+    def _fit(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        return self._least_squares_fit(self.pairs)
+
     @cached_property
     def least_squares_gradient_weights(self) -> NDArray[np.float64]:
         """Least-squares gradient weights w_IJ = V_J W_IJ (A_I^{-1} phi_IJ)[:d] / h, (P, d), exact
@@ -356,33 +452,7 @@ class Geometry:
         pairs = self.pairs
         d = self.dim
         k = d + d * (d + 1) // 2
-        kernel = self.fused_kernel()
-        if kernel is not None:
-            inv, rcond = least_squares_inverse_rows(
-                pairs.indptr,
-                pairs.j,
-                self.cloud.points,
-                self.cloud.volumes,
-                self.h,
-                kernel,
-                RCOND_MIN_LSQ,
-            )
-        else:
-            omega = self.times_vj(self.w)
-            h_rows = self._h_rows
-            s = pairs.x / (h_rows[:, None] if isinstance(h_rows, np.ndarray) else h_rows)
-            phi = [s[:, a] for a in range(d)] + [
-                s[:, a] * s[:, b] for a in range(d) for b in range(a, d)
-            ]
-            normal = np.empty((self.n, k, k))
-            for m in range(k):
-                wphi = omega * phi[m]
-                for q in range(m, k):
-                    normal[:, m, q] = row_sums(pairs, wphi * phi[q])
-                    normal[:, q, m] = normal[:, m, q]
-            lam = np.linalg.eigvalsh(normal)
-            top = np.where(lam[:, -1] > 0, lam[:, -1], 1.0)
-            rcond = np.where(lam[:, -1] > 0, lam[:, 0] / top, 0.0)
+        inv, rcond = self._fit
         bad = np.flatnonzero(~(rcond >= RCOND_MIN_LSQ))
         if bad.size:
             kk = int(bad[0])
@@ -391,9 +461,11 @@ class Geometry:
                 "quadratic "
                 f"least-squares gradient ({k} unknowns); first: particle {kk} at "
                 f"{self.cloud.points[kk].tolist()} "
-                f"with {int(pairs.counts[kk])} neighbours (rcond {rcond[kk]:.2g}). Increase eta or "
-                "use the 'sph' gradient."
+                f"with {int(pairs.counts[kk])} neighbours (rcond {rcond[kk]:.2g}). Increase eta, "
+                "pass smoothing='variable' (lengths grown where neighbours are degenerate) or use "
+                "the 'sph' gradient."
             )
+        kernel = self.fused_kernel()
         if kernel is not None:
             return gradient_weights(
                 pairs.indptr,
@@ -405,7 +477,7 @@ class Geometry:
                 "quadratic",
                 inv,
             )
-        inv = np.linalg.inv(normal)
+        omega, phi, h_rows = self._fit_terms(pairs)
         rows = [[np.ascontiguousarray(inv[:, a, m]) for m in range(k)] for a in range(d)]
         out = np.empty((d, len(pairs)))
         # Block by block: block-sized temporaries are recycled, P-sized ones cost fresh pages.

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..core.cloud import DEFAULT_ETA, ParticleCloud
 from ..core.kernels import DEFAULT_KERNEL, KERNELS, Kernel, get_kernel
-from ..core.smoothing import DEFAULT_SMOOTHING, check_smoothing, resolve
+from ..core.smoothing import DEFAULT_SMOOTHING, check_smoothing
 from ..core.sph import DEFAULT_GRADIENT, GRADIENTS, Geometry
 from ..operators import AUTO, DEFAULT_SCHEME, SCHEMES, check_name, get_scheme
 from ..operators.base import FLUXES, NEUMANN_ROWS
@@ -183,7 +183,7 @@ class Discretisation:
         eta = self.eta_in_effect
         if eta is None:
             eta = DEFAULT_ETA
-        return Geometry(cloud, eta, self.kernel, self.gradient, resolve(self.smoothing, cloud, eta))
+        return Geometry(cloud, eta, self.kernel, self.gradient, self.smoothing)
 
     @classmethod
     def of(cls, geometry: Geometry, **changes: Any) -> Discretisation:
