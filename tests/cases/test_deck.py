@@ -320,3 +320,58 @@ def test_rate_controlled_injector_equals_the_reference():
         anisph.cases.get_case("deck", rates={"INJE1": 1.0})
     with pytest.raises(ValueError, match="rates names unknown wells NOPE"):
         anisph.cases.get_case("deck", wells="peaceman", rates={"NOPE": 1.0}).well_pressures()
+
+
+@pytest.mark.parametrize(
+    "scheme",
+    ["full-moment", "lukyanov-vuik", "schwaiger", pytest.param("mfdm", marks=pytest.mark.slow)],
+)
+def test_kernel_schemes_find_neighbours_on_spe9s_cells(scheme):
+    # Issue 26: SPE9's 300 ft columns over layers of 8 to 100 ft left 1410 particles with
+    # degenerate neighbours at one smoothing length. Now the lengths grow where they are; what
+    # remains is the schemes' own stability at SPE9's contrasts (PERMX 0.003 to 1e4 mD): a
+    # monotone scheme keeps the wells' bounds, the others are found unstable by the solver
+    # (SolverError, never a degenerate-neighbours refusal nor a wrong answer).
+    case = case_of("spe9", "fixed")
+    try:
+        solution = anisph.solve(case.problem(), scheme=scheme)
+    except anisph.SolverError as exc:
+        assert "stalled" in str(exc) or "did not reach" in str(exc)
+        return
+    assert solution.info["smoothing"] == "variable"
+    if scheme == "mfdm":
+        p = solution.pressure
+        assert p.min() >= -1e-12 and p.max() <= 1 + 1e-12
+
+
+def test_brookshaw_on_spe9s_cells_keeps_the_wells_bounds():
+    solution = anisph.solve(case_of("spe9", "fixed").problem(), scheme="brookshaw")
+    assert solution.info["smoothing"] == "variable"
+    assert solution.pressure.min() >= -1e-12 and solution.pressure.max() <= 1 + 1e-12
+
+
+def test_faces_put_no_flow_particles_on_the_closed_sides():
+    case = case_of("spe9", "fixed", faces=True)
+    cloud = case.cloud()
+    problem = case.problem(cloud)
+    assert cloud.cells is None and cloud.boundary.sum() == 2670
+    np.testing.assert_array_equal(problem.neumann_mask, cloud.boundary)
+    assert (problem.neumann_values == 0).all()
+    # The wells sit on cell particles, the same cells as on the grid's own cloud.
+    plain = case_of("spe9", "fixed")
+    masks, plain_masks = case.well_masks(cloud), plain.well_masks(plain.cloud())
+    for name, mask in masks.items():
+        np.testing.assert_array_equal(mask[: plain.grid().n_active], plain_masks[name])
+        assert not mask[plain.grid().n_active :].any()
+
+
+def test_voronoi_on_the_faces_cloud_is_clipped_by_the_hull():
+    # The faces cloud carries the grid's hull: voronoi's cells are clipped by it (the side
+    # particles' tangent planes left a cell of SPE9's corner column empty) and, an M-matrix,
+    # keep the wells' bounds (an isotropic medium: at SPE9's own the tessellation in the metric
+    # of its permeability fails, benchmarks/README.md).
+    case = case_of("spe9", "fixed", faces=True)
+    cloud = case.cloud()
+    problem = anisph.Problem(cloud, wells=case.well_conditions(cloud), neumann=0.0)
+    solution = anisph.solve(problem, scheme="voronoi")
+    assert solution.pressure.min() >= -1e-12 and solution.pressure.max() <= 1 + 1e-12

@@ -303,8 +303,11 @@ def test_too_few_neighbours_reported():
     cloud = anisph.ParticleCloud(
         pts, volumes=np.full(len(pts), 0.04), boundary=boundary, spacing=0.2
     )
-    with pytest.raises(ValueError, match="particle 36"):
-        anisph.solve(anisph.Problem(cloud, 1.0, 1.0, 0.0), "lukyanov-vuik")
+    problem = anisph.Problem(cloud, 1.0, 1.0, 0.0)
+    with pytest.raises(ValueError, match="particle 36.*smoothing='variable'"):
+        anisph.solve(problem, "lukyanov-vuik", smoothing="uniform")
+    # Variable lengths (what "auto" takes here) reach even a stray particle's neighbours.
+    assert anisph.solve(problem, "lukyanov-vuik").info["smoothing"] == "variable"
 
 
 def test_bad_scheme_and_problem():
@@ -343,3 +346,45 @@ def test_unordered_cloud_warned_and_order_does_not_change_the_answer(monkeypatch
         tidy.pressure, messy.pressure[order], atol=1e-10 * np.abs(messy.pressure).max()
     )
     np.testing.assert_allclose(tidy.flux, messy.flux[order], atol=1e-9 * np.abs(messy.flux).max())
+
+
+def test_kernel_scheme_on_a_cloud_without_boundary_particles_warns():
+    # Cell centres of a box with two wells and no boundary particles: a kernel scheme's rows at
+    # the edge carry no boundary condition (theory §13); voronoi closes the edge by itself.
+    import warnings
+
+    from anisph.io.grids import CartesianGrid
+    from anisph.system.wells import WellCondition
+
+    grid = CartesianGrid((8, 8, 4), (0.125, 0.125, 0.25), np.ones(256))
+    bare, faced = grid.cloud(faces="none"), grid.cloud(faces="all")
+
+    def problem(cloud, **kw):
+        cell = cloud.fields["face"] == -1
+        x = cloud.points
+        column = [
+            cell & (np.abs(x[:, 0] - c) < 1e-9) & (np.abs(x[:, 1] - c) < 1e-9)
+            for c in (0.0625, 0.9375)
+        ]
+        wells = [
+            WellCondition("I", np.flatnonzero(column[0]), 1.0, None),
+            WellCondition("P", np.flatnonzero(column[1]), 0.0, None),
+        ]
+        return anisph.Problem(cloud, wells=wells, **kw)
+
+    with pytest.warns(anisph.AnisphWarning, match="no boundary particles"):
+        cut = anisph.solve(problem(bare), scheme="lukyanov-vuik", solver="direct").pressure
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", "scheme .*no boundary particles", anisph.AnisphWarning)
+        reference = anisph.solve(problem(bare), scheme="voronoi").pressure
+        kernel = anisph.solve(problem(faced, neumann=0.0), scheme="lukyanov-vuik").pressure
+    # With no-flow particles on the sides the kernel scheme is some per cent from the two-point
+    # fluxes on the same cells (the wells' singular fields resolved differently); without them
+    # far off.
+    cells = faced.fields["face"] == -1
+
+    def off(p):
+        return np.linalg.norm(p - reference) / np.linalg.norm(reference)
+
+    assert off(kernel[cells]) < 0.1
+    assert off(cut) > 3 * off(kernel[cells])

@@ -81,6 +81,10 @@ class DeckCase(Case):
     rates : {well name: rate}, Peaceman wells under rate control (``wells="peaceman"``): the
         rate into the reservoir in rb/day (rm3/day) per cP, positive for injection; the
         bottom-hole pressure is solved for (``solution.well_pressures``)
+    faces : the cloud's closed sides carry particles with no-flow Neumann rows, for the kernel
+        schemes (:meth:`CornerPointGrid.cloud` ``faces=True``; no cells: voronoi then
+        tessellates the particles instead of taking the grid's faces); default False, the
+        grid's cells
     """
 
     path: str | None = None
@@ -91,6 +95,7 @@ class DeckCase(Case):
     own_wells: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     only_own_wells: bool = False
     rates: Mapping[str, float] = field(default_factory=dict)
+    faces: bool = False
 
     name: ClassVar[str] = "deck"
     shipped: ClassVar[tuple[str, ...]] = tuple(DECKS)
@@ -198,8 +203,9 @@ class DeckCase(Case):
         }
 
     def cloud(self) -> ParticleCloud:
-        """The grid's cloud: a particle per active cell, carrying the grid's cells."""
-        return self.grid().cloud()
+        """The grid's cloud: a particle per active cell, carrying the grid's cells (with
+        ``faces``: and one per closed side, without the cells)."""
+        return self.grid().cloud(faces=self.faces)
 
     def well_masks(self, cloud: ParticleCloud) -> dict[str, NDArray[np.bool_]]:
         """{well name: mask of the particles of the well's open connections' cells}."""
@@ -239,8 +245,12 @@ class DeckCase(Case):
         return np.zeros(np.asarray(points).shape[0])
 
     def boundary_conditions(self, cloud: ParticleCloud) -> dict[str, Any]:
-        """The wells; no flow elsewhere (the grid's cloud has no boundary particles)."""
-        return {"wells": self.well_conditions(cloud)}
+        """The wells; no flow elsewhere (through the closed sides' particles where the cloud
+        has them)."""
+        conditions: dict[str, Any] = {"wells": self.well_conditions(cloud)}
+        if cloud.boundary.any():
+            conditions["neumann"] = 0.0
+        return conditions
 
     def problem(self, cloud: ParticleCloud | None = None) -> Problem:
         """The problem on the grid's ``cloud`` (default :meth:`cloud`)."""

@@ -257,6 +257,16 @@ def solve(
         disc = dataclasses.replace(disc, scheme=scheme_name)
         say(f"scheme auto: {scheme_name} ({chosen['reason']})")
     scheme = get_scheme(disc.scheme)
+    if scheme.capabilities.kernel_pairs and not problem.cloud.boundary.any():
+        warnings.warn(
+            f"scheme {disc.scheme!r}: the cloud has no boundary particles, so the rows next to "
+            "its edge carry no boundary condition (a kernel scheme's support is merely cut off "
+            "there; cell schemes close such an edge by themselves) and the solution may be far "
+            "from any no-flow one (theory §13); give the edge boundary particles (a grid's cloud: "
+            "grid.cloud(faces=True), DeckCase(faces=True)) or use scheme='voronoi'",
+            AnisphWarning,
+            stacklevel=2,
+        )
     flux = disc.flux_method
     t_start = time.perf_counter()
     own_geometry = geometry is None

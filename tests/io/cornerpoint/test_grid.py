@@ -213,6 +213,96 @@ def test_spe9_cloud_volume_is_the_models(decks):
         assert decks[name].cloud().volumes.sum() == pytest.approx(expected, rel=1e-12)
 
 
+def test_spe9_closed_sides_are_the_models_hull(decks):
+    # 24 x 25 x 15 cells, all active, no faults: the closed sides are the hull's, 25 x 15 I
+    # sides, 24 x 15 J sides and 24 x 25 K sides on each end; vertical pillars, layers of
+    # constant thickness (359 ft in all) over 300 ft x 300 ft columns.
+    owner, side, centre, area = decks["SPE9_CP"].closed_sides()
+    np.testing.assert_array_equal(np.bincount(side), [375, 375, 360, 360, 600, 600])
+    size = np.linalg.norm(area, axis=1)
+    assert size[side == 0].sum() == pytest.approx(25 * 300.0 * 359.0, rel=1e-12)
+    assert size[side == 2].sum() == pytest.approx(24 * 300.0 * 359.0, rel=1e-12)
+    # The dipping top and bottom project onto the plan's rectangle.
+    for k in (4, 5):
+        assert np.abs(area[side == k, 2]).sum() == pytest.approx(24 * 25 * 300.0**2, rel=1e-12)
+    # Outward: I- along -x, J+ along +y, the top (K-, depth downwards) upwards.
+    unit = area / size[:, None]
+    assert (unit[side == 0, 0] < -0.999).all() and (unit[side == 3, 1] > 0.999).all()
+    assert (unit[side == 4, 2] < -0.9).all()
+    ijk = decks["SPE9_CP"].ijk()[owner]
+    assert (ijk[side == 1, 0] == 24).all() and (ijk[side == 5, 2] == 15).all()
+    # A side's centre lies on its cell's hull, half a cell from the centre along the normal.
+    depth = np.einsum("fk,fk->f", centre - decks["SPE9_CP"].centres[owner], unit)
+    np.testing.assert_allclose(depth[side < 2], 150.0, rtol=1e-9)
+
+
+def test_closed_sides_face_an_inactive_cell(decks):
+    # FAULT.DATA: (3, 2, 2) is inactive; its neighbours' sides towards it are closed (the I-
+    # neighbour's faces a fault, across which it meets other cells, and stays open).
+    grid = decks["FAULT"]
+    owner, side, _, _ = grid.closed_sides()
+    ijk = grid.ijk()
+    for cell, facing in [
+        ((4, 2, 2), 0),
+        ((3, 1, 2), 3),
+        ((3, 3, 2), 2),
+        ((3, 2, 1), 5),
+        ((3, 2, 3), 4),
+    ]:
+        (index,) = np.flatnonzero((ijk == cell).all(axis=1))
+        assert ((owner == index) & (side == facing)).any(), (cell, facing)
+    # No closed side is one a connection passes through.
+    c = grid.connections
+    plus = set(zip(c.a.tolist(), (2 * c.direction + 1).tolist(), strict=True))
+    minus = set(zip(c.b.tolist(), (2 * c.direction).tolist(), strict=True))
+    assert not (set(zip(owner.tolist(), side.tolist(), strict=True)) & (plus | minus))
+
+
+@pytest.mark.parametrize("name", ["SPE9_CP", "FAULT"])
+def test_cloud_with_faces(decks, name):
+    grid = decks[name]
+    cloud = grid.cloud(faces=True)
+    n = grid.n_active
+    owner, _, centre, area = grid.closed_sides()
+    assert cloud.n == n + len(owner) and cloud.cells is None
+    np.testing.assert_array_equal(cloud.boundary, np.arange(cloud.n) >= n)
+    np.testing.assert_array_equal(cloud.points[n:], centre)
+    np.testing.assert_allclose(cloud.normals[n:], area / np.linalg.norm(area, axis=1)[:, None])
+    # The strips come out of their cells: the volumes still sum to the grid's, all positive.
+    assert cloud.volumes.sum() == pytest.approx(grid.volumes.sum(), rel=1e-12)
+    assert (cloud.volumes > 0).all() and (cloud.volumes[:n] >= 0.5 * grid.volumes - 1e-9).all()
+    fields = cloud.fields
+    np.testing.assert_array_equal(fields["cell"], np.r_[np.arange(n), np.full(len(owner), -1)])
+    np.testing.assert_array_equal(fields["permeability"][n:], grid.tensors()[owner])
+    np.testing.assert_allclose(fields["area"][n:], np.linalg.norm(area, axis=1))
+    if name == "SPE9_CP":
+        # The closed sides close: the cloud carries them as its domain, of the grid's volume.
+        assert cloud.domain.measure == pytest.approx(grid.volumes.sum(), rel=1e-12)
+        inside = cloud.domain.distance(cloud.points[:n])
+        assert (inside < 0).all()
+    else:
+        # FAULT.DATA's fault leaves sides partly open: no hull, no domain.
+        assert cloud.domain is None
+        with pytest.raises(ValueError, match="closed sides do not close"):
+            grid.hull()
+
+
+def test_kernel_schemes_reproduce_a_linear_pressure_on_spe9s_cells():
+    # The deck's own geometry (dipping layers 8 to 100 ft under 300 ft columns) with its closed
+    # sides as Dirichlet particles, a constant full tensor: the consistent kernel schemes are
+    # exact for linear p on it (their lengths grown where the layers leave fits degenerate).
+    cloud = anisph.cases.get_case("deck", faces=True).cloud()
+    m = np.array([[100.0, 20.0, 5.0], [20.0, 80.0, 3.0], [5.0, 3.0, 10.0]])
+
+    def linear(x):
+        return 1.0 + x[:, 0] / 7200 + 0.5 * x[:, 1] / 7500 + (x[:, 2] - 9700) / 400
+
+    problem = anisph.Problem(cloud, mobility=m, dirichlet=linear, exact_pressure=linear)
+    for scheme in ("full-moment", "lukyanov-vuik"):
+        solution = anisph.solve(problem, scheme=scheme, solver="direct")
+        assert anisph.errors(solution)["e_p"] < 1e-8, scheme
+
+
 # -- active cells --------------------------------------------------------------------------------
 
 

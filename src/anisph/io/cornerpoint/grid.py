@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ...core.cells import CellFaces
 from ...core.cloud import ParticleCloud
+from ...core.domains import Surface
 
 __all__ = ["DARCY", "CornerPointGrid", "Connections", "Well"]
 
@@ -35,6 +36,18 @@ DARCY: Mapping[str, float] = {
 """Darcy's constant of each unit system, the exact conversion (as OPM Flow; Eclipse's rounded
 0.001127 and 0.008527 differ by 1e-4 and 2e-6): transmissibility k A / L (mD, ft or m) times this
 is in rb/day/psi (FIELD) or rm3/day/bar (METRIC) per cP."""
+
+
+_SIDE_CORNERS = (
+    [0, 2, 6, 4],
+    [1, 3, 7, 5],
+    [0, 1, 5, 4],
+    [2, 3, 7, 6],
+    [0, 1, 3, 2],
+    [4, 5, 7, 6],
+)
+"""The corners of sides I-, I+, J-, J+, K-, K+ of a cell, in cyclic order (corner di + 2 dj + 4 dk
+of :attr:`CornerPointGrid.corners`)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -229,29 +242,133 @@ class CornerPointGrid:
             axis_b=frames[c.b, :, direction],
         )
 
-    def cloud(self) -> ParticleCloud:
-        """One particle at the centroid of each active cell, carrying the grid's cells.
+    def cloud(self, faces: bool = False) -> ParticleCloud:
+        """One particle at the centroid of each active cell, carrying the grid's cells; with
+        ``faces``, one more on each closed side of a cell instead (for the kernel schemes).
+
+        Parameters
+        ----------
+        faces : bool
+            False (default): no boundary particles (the grid's outer faces are closed: no flow)
+            and ``cells`` the connections (:meth:`cell_faces`), so that the conservative scheme
+            (voronoi) takes the grid's faces. True: a boundary particle at the centre of each
+            closed side (:meth:`closed_sides`) with its outward normal, and no ``cells``: a
+            kernel scheme sees no-flow Neumann rows there instead of a support cut off with no
+            boundary condition. Such a side's particle takes the strip A d / 2 between the face
+            and the mid-plane to its cell's centre (d the centre's distance from the face), its
+            cell the rest (the strips of a cell scaled down to half its volume where more of
+            them would take more), so that the volumes still sum to the grid's.
 
         Returns
         -------
         ParticleCloud
-            Points :attr:`centres`, volumes :attr:`volumes`, no boundary particles (the grid's
-            outer faces are closed: no flow), ``cells`` the connections
-            (:meth:`cell_faces`), so that the conservative scheme (voronoi) takes the grid's
-            faces. Fields: ``"cell"`` (the active index), ``"ijk"`` (1-based), ``"permeability"``
-            (:meth:`tensors`), ``"porosity"``, ``"ntg"``.
+            Points :attr:`centres` (then the side particles), volumes :attr:`volumes`. Fields:
+            ``"cell"`` (the active index; -1 for a side particle), ``"ijk"`` (1-based; its
+            cell's for a side particle), ``"permeability"`` (:meth:`tensors`; its cell's),
+            ``"porosity"``, ``"ntg"``, and with ``faces`` ``"side"`` (-1 for a cell, else 0-5:
+            I-, I+, J-, J+, K-, K+ of its cell) and ``"area"`` (the side's area, 0 for a cell).
         """
+        fields = {
+            "cell": np.arange(self.n_active),
+            "ijk": self.ijk(),
+            "permeability": self.tensors(),
+            "porosity": self.porosity,
+            "ntg": self.ntg,
+        }
+        if not faces:
+            return ParticleCloud(
+                self.centres, volumes=self.volumes, fields=fields, cells=self.cell_faces()
+            )
+        owner, side, centre, area = self.closed_sides()
+        size = np.linalg.norm(area, axis=1)
+        normal = area / size[:, None]
+        depth = np.einsum("fk,fk->f", centre - self.centres[owner], normal)
+        strip = 0.5 * size * depth
+        taken = np.bincount(owner, strip, minlength=self.n_active)
+        shrink = np.minimum(1.0, 0.5 * self.volumes / np.where(taken > 0, taken, 1.0))
+        strip = strip * shrink[owner]
+        volumes = self.volumes - np.bincount(owner, strip, minlength=self.n_active)
+        n, m = self.n_active, len(owner)
+        fields = {key: np.concatenate([v, v[owner]]) for key, v in fields.items()}
+        fields["cell"][n:] = -1
+        fields["side"] = np.concatenate([np.full(n, -1), side])
+        fields["area"] = np.concatenate([np.zeros(n), size])
+        try:
+            domain = self.hull()
+        except ValueError:
+            # Sides partly open across a fault leave holes in the hull (the docstring's None).
+            domain = None
         return ParticleCloud(
-            self.centres,
-            volumes=self.volumes,
-            fields={
-                "cell": np.arange(self.n_active),
-                "ijk": self.ijk(),
-                "permeability": self.tensors(),
-                "porosity": self.porosity,
-                "ntg": self.ntg,
-            },
-            cells=self.cell_faces(),
+            np.concatenate([self.centres, centre]),
+            volumes=np.concatenate([volumes, strip]),
+            boundary=np.concatenate([np.zeros(n, dtype=bool), np.ones(m, dtype=bool)]),
+            normals=np.concatenate([np.zeros((n, 3)), normal]),
+            fields=fields,
+            domain=domain,
+        )
+
+    def hull(self) -> Surface:
+        """The surface of the :meth:`closed_sides`, each side's quadrilateral as two triangles: the
+        domain the active cells fill, where those sides close.
+
+        Raises
+        ------
+        ValueError
+            The sides do not close (a fault leaves sides partly open: the uncovered parts of
+            its faces are not sides here).
+        """
+        owner, side, _, _ = self.closed_sides()
+        quads = self.corners[owner[:, None], np.asarray(_SIDE_CORNERS)[side]]
+        corners = np.arange(4 * len(owner)).reshape(-1, 4)
+        triangles = np.concatenate([corners[:, [0, 1, 2]], corners[:, [0, 2, 3]]])
+        try:
+            return Surface(quads.reshape(-1, 3), triangles)
+        except ValueError as exc:
+            raise ValueError(f"grid {self.name!r}: its closed sides do not close: {exc}") from None
+
+    def closed_sides(
+        self,
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+        """The sides of the active cells through which no connection passes: the grid's outer
+        faces, those next to inactive cells, and sides a fault leaves entirely unconnected.
+
+        A side is I-, I+, J-, J+, K-, K+ (0-5) of its cell, the quadrilateral of its four
+        :attr:`corners`; it is closed when the cell has no connection of that direction on that
+        side (a side across a fault that overlaps a neighbour anywhere counts as open).
+
+        Returns
+        -------
+        owner : (m,) the active index of each side's cell
+        side : (m,) 0-5
+        centre : (m, 3) the mean of the side's corners (Eclipse's face centre)
+        area : (m, 3) the side's area vector 1/2 (c2 - c0) x (c3 - c1) over its corners in
+            cyclic order, pointing out of its cell
+        """
+        c = self.connections
+        n = self.n_active
+        owners, sides, centres, areas = [], [], [], []
+        for direction in range(3):
+            along = c.direction == direction
+            for plus in (0, 1):
+                connected = np.zeros(n, dtype=bool)
+                connected[(c.a if plus else c.b)[along]] = True
+                cells = np.flatnonzero(~connected)
+                quad = self.corners[cells][:, _SIDE_CORNERS[2 * direction + plus]]
+                area = 0.5 * np.cross(quad[:, 2] - quad[:, 0], quad[:, 3] - quad[:, 1])
+                centre = quad.mean(axis=1)
+                outward = np.einsum("fk,fk->f", area, centre - self.centres[cells]) >= 0
+                area = np.where(outward[:, None], area, -area)
+                # A pinched side (zero area) bounds nothing.
+                keep = np.linalg.norm(area, axis=1) > 0
+                owners.append(cells[keep])
+                sides.append(np.full(int(keep.sum()), 2 * direction + plus))
+                centres.append(centre[keep])
+                areas.append(area[keep])
+        return (
+            np.concatenate(owners),
+            np.concatenate(sides),
+            np.concatenate(centres),
+            np.concatenate(areas),
         )
 
     def active_cells(self, ijk: ArrayLike) -> NDArray[np.int64]:
