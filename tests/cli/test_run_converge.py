@@ -237,15 +237,16 @@ def test_a_solve_that_misses_its_tolerance_exits_1_with_one_line(capsys):
 
 
 def test_data_the_library_refuses_exits_1_with_one_line(capsys):
-    # --levels 2,3 is a valid argument, but a 3 x 3 lattice at eta 2 has too few neighbours per
-    # particle for the quadratic fit: the library refuses the data (exit 1), it is no usage error.
+    # --levels 2,3 is a valid argument, but the inclusion's exact pressure vanishes on a 3 x 3
+    # lattice's one interior particle: the library refuses the relative error (exit 1), it is
+    # no usage error.
     assert main(["converge", "--levels", "1,2", "-q"]) == 2
     capsys.readouterr()
-    assert main(["converge", "--levels", "2,3", "--eta", "0.6", "-q"]) == 1
+    assert main(["converge", "--case", "inclusion", "--levels", "2,3", "-q"]) == 1
     captured = capsys.readouterr()
     lines = captured.err.strip().splitlines()
     assert (
         len(lines) == 1
-        and lines[0].startswith("anisph converge: error: cloud:")
+        and lines[0].startswith("anisph converge: error: errors: the exact pressure vanishes")
         and "Traceback" not in captured.err
     )

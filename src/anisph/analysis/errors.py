@@ -73,12 +73,24 @@ def relative_errors(
             p = p - total(np.dot(vol, p)) / weight
             ph = ph - total(np.dot(vol, ph)) / weight
         diff = (ph - p)[mask]
-        out["e_p"] = float(np.sqrt(total(np.sum(v * diff**2)) / total(np.sum(v * p[mask] ** 2))))
+        norm = total(np.sum(v * p[mask] ** 2))
+        if not norm > 0:
+            raise ValueError(
+                "errors: the exact pressure vanishes on every interior unknown particle, so its "
+                "relative error is undefined (refine the cloud, or compare absolute values)"
+            )
+        out["e_p"] = float(np.sqrt(total(np.sum(v * diff**2)) / norm))
         out["e_p_max"] = top(np.abs(diff).max(initial=0.0)) / top(np.abs(p[mask]).max(initial=0.0))
     if flux is not None:
         u = field_values(flux, pts, (cloud.n, cloud.dim), "flux")
         diff = np.linalg.norm(flux_h - u, axis=1)[mask]
         mag = np.linalg.norm(u, axis=1)[mask]
-        out["e_u"] = float(np.sqrt(total(np.sum(v * diff**2)) / total(np.sum(v * mag**2))))
+        norm = total(np.sum(v * mag**2))
+        if not norm > 0:
+            raise ValueError(
+                "errors: the exact flux vanishes on every interior unknown particle, so its "
+                "relative error is undefined (refine the cloud, or compare absolute values)"
+            )
+        out["e_u"] = float(np.sqrt(total(np.sum(v * diff**2)) / norm))
         out["e_u_max"] = top(diff.max(initial=0.0)) / top(mag.max(initial=0.0))
     return out
