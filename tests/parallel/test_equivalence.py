@@ -72,6 +72,13 @@ def _tangents() -> anisph.Problem:
     return anisph.cases.get_case("seed").problem(cloud.replace(domain=None))
 
 
+def _graded() -> anisph.Problem:
+    # Ten times coarser at one side than at the other: one smoothing length per particle.
+    box = anisph.domains.Box((0.0, 0.0), (1.0, 1.0))
+    cloud = anisph.fill(box, lambda x: 0.02 * (1 + 9 * x[:, 0] ** 2), jitter=0.3)
+    return anisph.cases.get_case("seed").problem(cloud)
+
+
 CASES = {
     "2d": _seed_2d,
     "disc": _disc,
@@ -80,6 +87,7 @@ CASES = {
     "neumann": _neumann,
     "layered": _layered,
     "strong": _strong,
+    "graded": _graded,
 }
 
 
@@ -108,18 +116,15 @@ def test_a_nonlinear_scheme_is_refused():
     comm.Free()
 
 
-def test_variable_smoothing_is_refused():
-    # A cloud ten times coarser at one side than at the other takes one smoothing length per
-    # particle (serial only).
+def test_variable_smoothing_of_a_distributed_problem_is_refused():
+    # Variable lengths are those of the whole cloud (grown where neighbours are degenerate):
+    # a problem held in parts has no rank that sees it.
     comm = split(1)
     if comm is None:
         return
-    box = anisph.domains.Box((0.0, 0.0), (1.0, 1.0))
-    cloud = anisph.fill(box, lambda x: 0.02 * (1 + 9 * x[:, 0] ** 2), jitter=0.3)
-    with pytest.raises(ValueError, match="serial only"):
-        anisph.parallel.solve(
-            anisph.cases.get_case("seed").problem(cloud), scheme="full-moment", comm=comm
-        )
+    distributed = anisph.parallel.DistributedProblem.from_problem(problem("graded"), comm)
+    with pytest.raises(ValueError, match="need the whole cloud"):
+        anisph.parallel.solve(distributed, scheme="full-moment", comm=comm)
     comm.Free()
 
 
@@ -185,6 +190,17 @@ def test_a_domain_travels_with_the_parts(case, scheme, size):
     if found is None:
         return
     dp, dA, db, _ = found
+    assert dp < TOL and dA < 1e-12 and db < 1e-12
+
+
+@pytest.mark.parametrize("size", SIZES)
+@pytest.mark.parametrize("scheme", ["full-moment", "lukyanov-vuik"])
+def test_variable_smoothing_equals_serial(scheme, size):
+    found = agreement("graded", scheme, size)
+    if found is None:
+        return
+    dp, dA, db, info = found
+    assert info["smoothing"] == "variable" == serial("graded", scheme).info["smoothing"]
     assert dp < TOL and dA < 1e-12 and db < 1e-12
 
 

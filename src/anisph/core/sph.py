@@ -123,6 +123,9 @@ class Geometry:
         cloud's widest spacing asks for it (:func:`~anisph.core.smoothing.resolve`), and also,
         at eta >= 1, where one length leaves a particle's quadratic fit degenerate (decided on
         the pairs, :attr:`pairs`); :attr:`smoothing` says which.
+    lengths : (N,) positive floats, optional
+        Variable smoothing lengths h_I given instead of computed (``smoothing="variable"``): a
+        rank of the parallel backend takes the whole cloud's.
     """
 
     def __init__(
@@ -132,6 +135,7 @@ class Geometry:
         kernel: str | Kernel = DEFAULT_KERNEL,
         gradient: str = DEFAULT_GRADIENT,
         smoothing: str = "uniform",
+        lengths: ArrayLike | None = None,
     ) -> None:
         if not isinstance(cloud, ParticleCloud):
             raise TypeError(f"cloud must be a ParticleCloud, got {type(cloud).__name__}")
@@ -143,6 +147,17 @@ class Geometry:
         # "auto" may still switch to variable lengths once the pairs show degenerate neighbours;
         # a support below 2 dx (eta < 1) is a chosen nearest-neighbour stencil, which stays.
         self._may_grow = check_smoothing(smoothing) == "auto" and self.eta >= 1.0
+        self._given = None
+        if lengths is not None:
+            if smoothing != "variable":
+                raise ValueError(f"lengths are variable smoothing lengths: smoothing={smoothing!r}")
+            given = np.array(lengths, dtype=np.float64)
+            if given.shape != (cloud.n,) or not (np.isfinite(given).all() and (given > 0).all()):
+                raise ValueError(
+                    f"lengths must be ({cloud.n},) positive finite smoothing lengths, got shape "
+                    f"{given.shape}"
+                )
+            self._given = given
         self._set_lengths(resolve(smoothing, cloud, self.eta))
         self.gradient_method = gradient
 
@@ -150,7 +165,11 @@ class Geometry:
         self._smoothing = smoothing
         self._h_particles: NDArray[np.float64] | None = None
         if smoothing == "variable":
-            self._h_particles = smoothing_lengths(self.cloud, self.eta, self.kernel)
+            self._h_particles = (
+                smoothing_lengths(self.cloud, self.eta, self.kernel)
+                if self._given is None
+                else self._given
+            )
             self._h_particles.flags.writeable = False
             self._h = float(self._h_particles.max())
         else:

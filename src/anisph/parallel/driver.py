@@ -38,10 +38,10 @@ from numpy.typing import NDArray
 
 from ..core.cloud import DEFAULT_ETA, ParticleCloud
 from ..core.exceptions import AnisphWarning
-from ..core.kernels import Kernel
+from ..core.kernels import Kernel, get_kernel
 from ..core.neighbours import Pairs
 from ..core.progress import Reporter, reporter
-from ..core.smoothing import graded, widest_spacing
+from ..core.smoothing import graded, smoothing_lengths, widest_spacing
 from ..core.sph import Geometry
 from ..operators import AUTO, get_scheme
 from ..operators.auto import Medium, decide
@@ -267,16 +267,25 @@ def solve(
     smoothing = disc.smoothing
     if smoothing == "auto":
         smoothing = "variable" if graded(widest, disc.eta_in_effect) else "uniform"
+    reach_disc = disc = dataclasses.replace(disc, smoothing=smoothing)
     if smoothing == "variable":
-        raise ValueError(
-            "smoothing: variable smoothing lengths are serial only (their pairs reach from each "
-            "end's own support); solve with anisph.solve, or pass smoothing='uniform'"
+        if not isinstance(problem, Problem):
+            raise ValueError(
+                "smoothing: variable smoothing lengths need the whole cloud (each particle's "
+                "from its neighbours, grown where they are degenerate): pass the whole Problem "
+                "(every rank its copy), or smoothing='uniform'"
+            )
+        # The serial lengths of the whole reference cloud, the same on every rank; the halo
+        # reaches as far as the longest of them.
+        whole_h = smoothing_lengths(
+            problem.reference().cloud, disc.eta_in_effect, get_kernel(disc.kernel, d)
         )
-    disc = dataclasses.replace(disc, smoothing=smoothing)
+        ranks.add("smoothing_length", whole_h[owned["index"]])
+        reach_disc = dataclasses.replace(disc, eta=float(whole_h.max()) / dx)
     any_neumann = _any(comm, distributed.masks(ranks.cloud(part), ranks.local)[1])
     positive = scheme.capabilities.positive_stencils or (any_neumann and disc.rows == "positive")
     width = scheme_reach(
-        disc,
+        reach_disc,
         d,
         any_neumann,
         anisotropy_of(whole.log_mean),
@@ -302,7 +311,8 @@ def solve(
     box = _box(comm, own_points)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", AnisphWarning)
-        geometry, pairs, built = _assemble(local, disc, options, box, any_neumann, say)
+        lengths = ranks.local.get("smoothing_length")
+        geometry, pairs, built = _assemble(local, disc, options, box, any_neumann, say, lengths)
     _warn_once(comm, caught)
     paths = INDEX_LISTS + scheme.capabilities.index_lists
     _global_indices(comm, built.info, paths, ranks.local["index"], ranks.is_owned)
@@ -403,7 +413,8 @@ def solve(
         "auto": chosen,
         "eta": geometry.eta,
         "kernel": geometry.kernel.name,
-        "h": geometry.h,
+        "h": float(comm.allreduce(geometry.h, op=MPI.MAX)),
+        "smoothing": disc.smoothing,
         "n": n_global,
         "dim": d,
         "pairs": int(
@@ -541,12 +552,13 @@ def _assemble(
     box: tuple[NDArray[np.float64], NDArray[np.float64]],
     any_neumann: bool,
     say: Reporter,
+    lengths: NDArray[np.float64] | None = None,
 ) -> tuple[Geometry, Pairs | None, Assembled]:
     """The serial driver's assembly (:func:`anisph.system.assembled.assemble_system`) on a rank's
     particles and ghosts, with the whole cloud's box and the scheme's options for the rank's
-    part (:meth:`~anisph.operators.base.Scheme.for_part`): the geometry, the kernel's pairs
-    where needed, and the system."""
-    geometry = disc.geometry(local.cloud)
+    part (:meth:`~anisph.operators.base.Scheme.for_part`): the geometry (on the whole cloud's
+    variable ``lengths`` where given), the kernel's pairs where needed, and the system."""
+    geometry = disc.geometry(local.cloud, lengths)
     needed = kernel_pairs_needed(get_scheme(disc.scheme), disc, any_neumann)
     pairs = geometry.pairs if needed else None
     built = assemble_system(local, geometry, disc, box=box, options=options, say=say)

@@ -17,6 +17,7 @@ from collections.abc import Iterable, Mapping
 from typing import Any, TypeVar
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ..core.cloud import DEFAULT_ETA, ParticleCloud
 from ..core.kernels import DEFAULT_KERNEL, KERNELS, Kernel, get_kernel
@@ -175,15 +176,18 @@ class Discretisation:
         own = get_scheme(self.scheme).capabilities.default_neumann_rows
         return self.gradient if own is None else own
 
-    def geometry(self, cloud: ParticleCloud) -> Geometry:
+    def geometry(
+        self, cloud: ParticleCloud, lengths: NDArray[np.float64] | None = None
+    ) -> Geometry:
         """The :class:`Geometry` of ``cloud`` this discretisation needs (pairs at 2h, its kernel,
-        gradient and smoothing lengths, "auto" decided on ``cloud``); while the scheme is "auto"
-        and no eta is named, at :data:`anisph.core.cloud.DEFAULT_ETA` (the geometry then fixes
-        it for the scheme chosen)."""
+        gradient and smoothing lengths, "auto" decided on ``cloud``; ``lengths``: variable ones
+        given, :class:`Geometry`'s); while the scheme is "auto" and no eta is named, at
+        :data:`anisph.core.cloud.DEFAULT_ETA` (the geometry then fixes it for the scheme
+        chosen)."""
         eta = self.eta_in_effect
         if eta is None:
             eta = DEFAULT_ETA
-        return Geometry(cloud, eta, self.kernel, self.gradient, self.smoothing)
+        return Geometry(cloud, eta, self.kernel, self.gradient, self.smoothing, lengths)
 
     @classmethod
     def of(cls, geometry: Geometry, **changes: Any) -> Discretisation:
