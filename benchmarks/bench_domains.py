@@ -6,12 +6,11 @@
   scratch: the geometry's pair search included) on about ``--voronoi`` particles, a jittered
   lattice of the unit square (cells clipped by the box) and a filled disc (cells clipped by its
   curved wall), and the ratio of the two per particle;
-- ``full-moment uniform`` / ``full-moment variable``: the assembly of full-moment (seed tensor,
+- ``full-moment uniform`` / ``full-moment variable``: full-moment's solve less its linear
+  solve (the smoothing lengths with their growth check, the pairs, the assembly; seed tensor,
   from scratch) on a jittered lattice of about ``--voronoi`` particles with one smoothing length
   (the compiled kernels) and with one per particle (:mod:`anisph.core.smoothing`, the numpy
-  paths), and their ratio; ``full-moment variable: the lengths``: the variable lengths themselves
-  (spacing, floor and the check of every particle's quadratic fit, computed before the
-  assembly's timer starts), at eta 1.3 on the same cloud.
+  paths), and their ratio.
 
 Medians of ``--repeats`` runs, each figure in a fresh worker process (its own peak RSS).
 Usage::
@@ -57,24 +56,16 @@ def worker(spec: dict) -> dict:
             times.append(time.perf_counter() - t0)
         return {"n": cloud.n, "time": times, "rss_peak_mb": peak_rss_mb()}
     case = anisph.cases.get_case("seed")
-    if spec["stage"] == "lengths":
-        from anisph.core.kernels import get_kernel
-        from anisph.core.smoothing import smoothing_lengths
-
-        side = int(round(spec["n"] ** 0.5))
-        cloud = anisph.jitter(anisph.lattice((side, side)), 0.3, seed=0)
-        for _ in range(spec["repeats"]):
-            t0 = time.perf_counter()
-            smoothing_lengths(cloud, 1.3, get_kernel("cubic", 2))
-            times.append(time.perf_counter() - t0)
-        return {"n": cloud.n, "time": times, "rss_peak_mb": peak_rss_mb()}
     if spec["stage"] == "smoothing":
         side = int(round(spec["n"] ** 0.5))
         cloud = anisph.jitter(anisph.lattice((side, side)), 0.3, seed=0)
         problem = case.problem(cloud)
         for _ in range(spec["repeats"]):
+            # Everything but the linear solve: the lengths (with variable ones their growth
+            # check), the pairs and the assembly.
+            t0 = time.perf_counter()
             solution = anisph.solve(problem, scheme="full-moment", smoothing=spec["smoothing"])
-            times.append(solution.info["timings"]["assembly"])
+            times.append(time.perf_counter() - t0 - solution.info["timings"]["solve"])
             del solution
         return {"n": cloud.n, "time": times, "rss_peak_mb": peak_rss_mb()}
     if spec["domain"] == "box":
@@ -121,8 +112,6 @@ def main(argv: list[str] | None = None) -> int:
             "full-moment variable",
             {"stage": "smoothing", "smoothing": "variable", "n": int(args.voronoi)},
         ),
-        # The lengths are the geometry's, computed before the assembly's timer starts.
-        ("full-moment variable: the lengths", {"stage": "lengths", "n": int(args.voronoi)}),
     ]
     rows = []
     for figure, spec in specs:

@@ -265,7 +265,8 @@ def variable_pairs(points: ArrayLike, radii: ArrayLike) -> Pairs:
     pairs of a cloud whose particles have supports of their own (R_I = 2 h_I), symmetric.
 
     Such a pair lies within max(R_I, R_J) of both ends, so the ball query of its end with the
-    larger radius finds it (``cKDTree.query_ball_point`` with one radius per particle).
+    larger radius finds it (``cKDTree.query_ball_point`` with one radius per particle), and it is
+    kept from that end alone.
     ``Pairs.radius`` is the largest R_I.
 
     Parameters
@@ -286,10 +287,11 @@ def variable_pairs(points: ArrayLike, radii: ArrayLike) -> Pairs:
     first = np.repeat(np.arange(n, dtype=work), counts)
     other = np.concatenate([np.asarray(b, dtype=work) for b in balls]) if n else first
     del balls
-    lo, hi = np.minimum(first, other), np.maximum(first, other)
-    key = np.unique(lo.astype(np.int64) * n + hi)
-    key = key[key // n != key % n]
-    a, b = (key // n).astype(work), (key % n).astype(work)
+    # Each pair once, from the end with the larger radius (the smaller index on a tie), whose
+    # ball holds it: no sort to drop the copies found from both ends.
+    ra, rb = rad[first], rad[other]
+    owner = (ra > rb) | ((ra == rb) & (first < other))
+    a, b = first[owner], other[owner]
     gap = pts[b] - pts[a]
     r = np.sqrt(np.einsum("pk,pk->p", gap, gap))
     keep = r < 0.5 * (rad[a] + rad[b])

@@ -88,23 +88,44 @@ def graded(widest: float, eta: float) -> bool:
 
 
 def smoothing_lengths(cloud: ParticleCloud, eta: float, kernel: Kernel) -> NDArray[np.float64]:
-    """h_I, (N,): max(eta s_I, r_I / support), then times GROWTH while the particle's quadratic
-    fit is degenerate.
+    """h_I, (N,): :func:`starting_lengths`, then :func:`grown_lengths` from every particle.
 
-    s_I = (mean of V_J over the SPACING_NEIGHBOURS nearest particles J, I included)^(1/d) is the
-    local spacing; r_I the distance to the farthest of those neighbours, so that the support
-    reaches them (a corner's quarter cell would otherwise keep too few for a quadratic fit at
-    small eta). Then, at most GROWTH_STEPS times, every particle whose normal matrix
-    A_I = sum_J V_J W(r_IJ, h_IJ) phi_IJ phi_IJ^T, phi_IJ = (s, s_a s_b for a <= b), s = x_IJ /
-    h_I, has lambda_min / lambda_max < RCOND_FIT takes h_I <- GROWTH h_I: where the nearest
-    neighbours all lie in one plane (a thin layer's cells beside thick ones, a grid's edge) the
-    support grows until it reaches out of it. Only those particles' rows are searched again.
+    (:class:`~anisph.core.sph.Geometry` does the same, the first check from its own pairs.)
     """
+    h = starting_lengths(cloud, eta, kernel.support)
+    return grown_lengths(cloud, h, kernel, np.arange(cloud.n))
+
+
+def starting_lengths(cloud: ParticleCloud, eta: float, support: float) -> NDArray[np.float64]:
+    """max(eta s_I, r_I / support), (N,): s_I = (mean of V_J over the SPACING_NEIGHBOURS nearest
+    particles J, I included)^(1/d) the local spacing, r_I the distance to the farthest of those
+    neighbours, so that the support reaches them (a corner's quarter cell would otherwise keep
+    too few for a quadratic fit at small eta)."""
     reach, spacing = _nearest(cloud)
-    h = np.maximum(eta * spacing, reach / kernel.support)
-    rows = np.arange(cloud.n)
+    return np.maximum(eta * spacing, reach / support)
+
+
+def grown_lengths(
+    cloud: ParticleCloud,
+    h: NDArray[np.float64],
+    kernel: Kernel,
+    rows: NDArray[np.int64],
+    rcond: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
+    """``h`` (a copy) with the lengths of degenerate fits grown, checking ``rows`` first.
+
+    At most GROWTH_STEPS times, every particle of ``rows`` whose normal matrix A_I = sum_J V_J
+    W(r_IJ, h_IJ) phi_IJ phi_IJ^T, phi_IJ = (s, s_a s_b for a <= b), s = x_IJ / h_I, has
+    lambda_min / lambda_max < RCOND_FIT (:func:`fit_rcond`; ``rcond``: those of ``rows``
+    already known) takes h_I <- GROWTH h_I and stays in ``rows``: where the nearest neighbours
+    all lie in one plane (a thin layer's cells beside thick ones, a grid's edge) the support grows
+    until it reaches out of it. Only those particles' rows are searched again.
+    """
+    h = np.array(h, dtype=np.float64)
     for _ in range(GROWTH_STEPS):
-        rows = rows[~(fit_rcond(cloud, h, kernel, rows) >= RCOND_FIT)]
+        ratio = fit_rcond(cloud, h, kernel, rows) if rcond is None else rcond
+        rcond = None
+        rows = rows[~(ratio >= RCOND_FIT)]
         if not len(rows):
             break
         h[rows] *= GROWTH
@@ -115,7 +136,7 @@ def fit_rcond(
     cloud: ParticleCloud, h: NDArray[np.float64], kernel: Kernel, rows: NDArray[np.int64]
 ) -> NDArray[np.float64]:
     """lambda_min / lambda_max of the quadratic fit's normal matrix A_I of each particle in
-    ``rows`` (:func:`smoothing_lengths`), at the pairs r_IJ < support (h_I + h_J) / 2; 0 where
+    ``rows`` (:func:`grown_lengths`), at the pairs r_IJ < support (h_I + h_J) / 2; 0 where
     A_I vanishes."""
     pts, d = cloud.points, cloud.dim
     # A pair within support h_IJ of I lies within support (h_I + max h) / 2 of it.

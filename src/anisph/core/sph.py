@@ -31,7 +31,7 @@ from .compiled.inverses import small_inverse
 from .compiled.shapes import kernel_code
 from .kernels import DEFAULT_KERNEL, Kernel, get_kernel
 from .neighbours import Pairs, neighbour_pairs, variable_pairs
-from .smoothing import check_smoothing, resolve, smoothing_lengths
+from .smoothing import RCOND_FIT, check_smoothing, grown_lengths, resolve, starting_lengths
 from .tensors import pair_tensor_products
 
 RCOND_MIN = 1e-8
@@ -164,9 +164,11 @@ class Geometry:
     def _set_lengths(self, smoothing: str) -> None:
         self._smoothing = smoothing
         self._h_particles: NDArray[np.float64] | None = None
+        # Variable lengths of its own grow on the pairs (:attr:`pairs`), given ones stay.
+        self._grows = smoothing == "variable" and self._given is None
         if smoothing == "variable":
             self._h_particles = (
-                smoothing_lengths(self.cloud, self.eta, self.kernel)
+                starting_lengths(self.cloud, self.eta, self.kernel.support)
                 if self._given is None
                 else self._given
             )
@@ -176,8 +178,8 @@ class Geometry:
             self._h = self.eta * self.cloud.spacing
 
     def _settled(self) -> None:
-        # "auto" decides on the pairs: every reader of the lengths waits for them.
-        if self._may_grow:
+        # "auto" and growing lengths decide on the pairs: every reader of the lengths waits.
+        if self._may_grow or self._grows:
             self.pairs  # noqa: B018
 
     @property
@@ -253,8 +255,9 @@ class Geometry:
         "variable"), before anything has used the pairs.
         """
         may_grow, self._may_grow = self._may_grow, False
+        support = self.kernel.support
         if self._h_particles is None:
-            pairs = neighbour_pairs(self.cloud.points, self.kernel.support * self._h)
+            pairs = neighbour_pairs(self.cloud.points, support * self._h)
             if not may_grow:
                 return pairs
             fit = self._least_squares_fit(pairs)
@@ -263,7 +266,20 @@ class Geometry:
                 return pairs
             self._set_lengths("variable")
         assert self._h_particles is not None
-        return variable_pairs(self.cloud.points, self.kernel.support * self._h_particles)
+        pairs = variable_pairs(self.cloud.points, support * self._h_particles)
+        if not self._grows:
+            return pairs
+        self._grows = False
+        # The fit the gradient needs anyway says where the lengths must grow.
+        fit = self._least_squares_fit(pairs)
+        bad = np.flatnonzero(~(fit[1] >= RCOND_FIT))
+        if not bad.size:
+            self.__dict__["_fit"] = fit
+            return pairs
+        h = grown_lengths(self.cloud, self._h_particles, self.kernel, bad, fit[1][bad])
+        h.flags.writeable = False
+        self._h_particles, self._h = h, float(h.max())
+        return variable_pairs(self.cloud.points, support * h)
 
     @cached_property
     def h_pairs(self) -> float | NDArray[np.float64]:
@@ -408,7 +424,7 @@ class Geometry:
         return self._corrected_x(self.vf)
 
     def _least_squares_fit(self, pairs: Pairs) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The first d rows of A_I^{-1} (N, d, k; NaN where A_I is singular) and lambda_min /
+        """The first d rows of A_I^{-1} (N, d, k; NaN where A_I is ill-conditioned) and lambda_min /
         lambda_max of A_I (N,) on ``pairs`` (:attr:`least_squares_gradient_weights`)."""
         d = self.dim
         kernel = self.fused_kernel()
@@ -434,7 +450,7 @@ class Geometry:
         top = np.where(lam[:, -1] > 0, lam[:, -1], 1.0)
         rcond = np.where(lam[:, -1] > 0, lam[:, 0] / top, 0.0)
         inv = np.full((self.n, d, k), np.nan)
-        good = rcond > 0
+        good = rcond >= RCOND_MIN_LSQ
         inv[good] = np.linalg.inv(normal[good])[:, :d, :]
         return inv, rcond
 

@@ -38,10 +38,10 @@ from numpy.typing import NDArray
 
 from ..core.cloud import DEFAULT_ETA, ParticleCloud
 from ..core.exceptions import AnisphWarning
-from ..core.kernels import Kernel, get_kernel
+from ..core.kernels import Kernel
 from ..core.neighbours import Pairs
 from ..core.progress import Reporter, reporter
-from ..core.smoothing import graded, smoothing_lengths, widest_spacing
+from ..core.smoothing import graded, widest_spacing
 from ..core.sph import Geometry
 from ..operators import AUTO, get_scheme
 from ..operators.auto import Medium, decide
@@ -277,9 +277,8 @@ def solve(
             )
         # The serial lengths of the whole reference cloud, the same on every rank; the halo
         # reaches as far as the longest of them.
-        whole_h = smoothing_lengths(
-            problem.reference().cloud, disc.eta_in_effect, get_kernel(disc.kernel, d)
-        )
+        whole_h = disc.geometry(problem.reference().cloud).h_particles
+        assert whole_h is not None
         ranks.add("smoothing_length", whole_h[owned["index"]])
         reach_disc = dataclasses.replace(disc, eta=float(whole_h.max()) / dx)
     any_neumann = _any(comm, distributed.masks(ranks.cloud(part), ranks.local)[1])
