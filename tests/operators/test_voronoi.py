@@ -448,3 +448,20 @@ def test_a_bad_boundary_is_refused():
     geometry, mobility = Geometry(cloud), TensorField(STRETCHED)
     with pytest.raises(TypeError, match="BoxBoundary"):
         voronoi.SCHEME.assemble(geometry, mobility, voronoi.VoronoiOptions(), boundary="faces")
+
+
+def test_a_failed_triangulation_is_a_clear_error(monkeypatch):
+    # qhull gives up on nearly degenerate points (SPE9's side particles in the metric of its
+    # permeability, after minutes): a ValueError saying what to do, not qhull's own report.
+    from scipy.spatial import QhullError
+
+    from anisph.operators.voronoi import cells
+
+    def refuse(*args, **kwargs):
+        raise QhullError("QH6271 qhull topology error (qh_check_dupridge): wide merge")
+
+    monkeypatch.setattr(cells, "Delaunay", refuse)
+    cloud = anisph.jitter(anisph.lattice((6, 6)), 0.3)
+    problem = anisph.cases.get_case("seed").problem(cloud)
+    with pytest.raises(ValueError, match="Delaunay triangulation of .* failed in qhull .*QH6271"):
+        anisph.solve(problem, scheme="voronoi")

@@ -488,6 +488,8 @@ class Geometry:
         d = self.dim
         k = d + d * (d + 1) // 2
         inv, rcond = self._fit
+        # The weights hold what the gradient needs of the fit: its inverse rows may go.
+        del self.__dict__["_fit"]
         bad = np.flatnonzero(~(rcond >= RCOND_MIN_LSQ))
         if bad.size:
             kk = int(bad[0])

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import Delaunay
+from scipy.spatial import Delaunay, QhullError
 
 from ...core.hashing import GOLDEN_GAMMA, splitmix64
 from ...core.progress import Reporter
@@ -147,7 +147,16 @@ def delaunay_faces(
     if progress is not None:
         progress(f"voronoi: Delaunay of {len(allpts)} points ({len(images)} mirror images)")
     d = y.shape[1]
-    tri = Delaunay(allpts, qhull_options="Qbb Qc Qz Q12" if d == 3 else "Qbb Qc Qz")
+    try:
+        tri = Delaunay(allpts, qhull_options="Qbb Qc Qz Q12" if d == 3 else "Qbb Qc Qz")
+    except QhullError as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ValueError(
+            f"voronoi: the Delaunay triangulation of {len(allpts)} points ({len(images)} mirror "
+            f"images) failed in qhull ({first}); the points are too nearly degenerate in the "
+            "metric frame (cells far thinner than wide under a strongly anisotropic M): a grid's "
+            "cloud with its cells (faces=False) takes the grid's faces instead"
+        ) from None
     simplices = proper(allpts, tri.simplices, spacing)
     return (dual_areas_2d if d == 2 else dual_areas_3d)(allpts, simplices)
 
