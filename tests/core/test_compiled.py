@@ -423,3 +423,41 @@ def test_cell_list_leaves_a_sparse_cloud_to_the_tree() -> None:
     np.testing.assert_allclose(
         volumes, [near, 1 / ker.value(0.0, 1.0), 1 / ker.value(0.0, 1.0), near]
     )
+
+
+def graded_clouds():
+    box = anisph.domains.Box((0.0, 0.0), (1.0, 1.0))
+    yield anisph.fill(box, lambda x: 0.04 * (1 + 9 * x[:, 0] ** 2), jitter=0.3, seed=1)
+    box3 = anisph.domains.Box((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
+    yield anisph.fill(box3, lambda x: 0.12 * (1 + 2 * x[:, 0] ** 2), jitter=0.2, seed=2)
+
+
+GRADED = list(graded_clouds())
+
+
+@pytest.mark.parametrize("cloud", GRADED, ids=[f"{c.dim}d-{c.n}" for c in GRADED])
+def test_variable_lengths_take_the_compiled_kernels(cloud, numpy_path) -> None:
+    # Each pair at h_IJ = (h_I + h_J) / 2, each row's offsets over h_I: the fused kernels with a
+    # length per particle against the numpy path's per-pair arrays, the lengths (and their
+    # growth) the same on both.
+    m = 1.0 + 0.5 * np.sin(4.0 * cloud.points[:, 0])
+    names = ("gamma", "first_moment", "sph_gradient_weights", "least_squares_gradient_weights")
+    field = TensorField.constant(np.eye(cloud.dim) + 0.3 * (1 - np.eye(cloud.dim)))
+
+    def values():
+        geo = Geometry(cloud, eta=1.3, smoothing="variable")
+        out = {name: getattr(geo, name) for name in names}
+        out["spherical"] = spherical_coefficients(geo, m)
+        out["full-moment"] = anisph.assemble("full-moment", geo, field).toarray()
+        return geo, out
+
+    geo, fast = values()
+    assert geo.fused_kernel() is not None and geo.h_particles is not None
+    with numpy_path:
+        ref_geo, ref = values()
+        assert ref_geo.fused_kernel() is None
+    np.testing.assert_array_equal(geo.h_particles, ref_geo.h_particles)
+    for name, want in ref.items():
+        np.testing.assert_allclose(
+            fast[name], want, rtol=0, atol=1e-11 * np.abs(want).max(), err_msg=name
+        )

@@ -239,3 +239,17 @@ def test_layered_anisotropic_cloud_converges_at_second_order(scheme, columns):
         spacings.append(1.0 / nx)
         errors.append(anisph.errors(solution)["e_p"])
     assert fit_rate(spacings, errors)[1] >= 1.8
+
+
+def test_variable_pairs_of_alike_radii_are_those_of_a_brute_force_search():
+    # Radii within 10 %: the pairs come from one search at the largest radius, filtered.
+    rng = np.random.default_rng(1)
+    pts = rng.random((700, 3))
+    radii = 0.15 * (1 + 0.1 * rng.random(len(pts)))
+    pairs = variable_pairs(pts, radii)
+    dist = np.linalg.norm(pts[:, None] - pts[None], axis=2)
+    expected = (dist < 0.5 * (radii[:, None] + radii[None])) & ~np.eye(len(pts), dtype=bool)
+    found = np.zeros_like(expected)
+    found[pairs.i, pairs.j] = True
+    assert (found == expected).all() and len(pairs) == expected.sum()
+    assert (np.diff(pairs.i) >= 0).all()

@@ -260,13 +260,20 @@ def neighbour_pairs(points: ArrayLike, radius: float) -> Pairs:
     return pairs
 
 
+CANDIDATES_MAX = 4.0
+"""How many times the pairs it keeps :func:`variable_pairs` may search within the largest radius
+(about (max R / median R)^d); beyond, one ball per particle at its own radius."""
+
+
 def variable_pairs(points: ArrayLike, radii: ArrayLike) -> Pairs:
     """All ordered pairs (I, J), I != J, with |r_J - r_I| < (R_I + R_J) / 2, sorted by I: the
     pairs of a cloud whose particles have supports of their own (R_I = 2 h_I), symmetric.
 
     Such a pair lies within max(R_I, R_J) of both ends, so the ball query of its end with the
     larger radius finds it (``cKDTree.query_ball_point`` with one radius per particle), and it is
-    kept from that end alone.
+    kept from that end alone. Where the radii are alike ((max R / median R)^d <=
+    CANDIDATES_MAX) the unordered pairs within the largest radius (``query_pairs``, no Python
+    lists) are filtered instead.
     ``Pairs.radius`` is the largest R_I.
 
     Parameters
@@ -281,17 +288,25 @@ def variable_pairs(points: ArrayLike, radii: ArrayLike) -> Pairs:
     rad = np.asarray(radii, dtype=np.float64)
     if rad.shape != (n,) or not (np.isfinite(rad).all() and (rad > 0).all()):
         raise ValueError(f"radii must be ({n},) positive finite radii, got shape {rad.shape}")
-    balls = cKDTree(pts).query_ball_point(pts, rad, return_sorted=False)
-    counts = np.fromiter((len(b) for b in balls), dtype=np.int64, count=n)
-    work = np.int64 if 2 * int(counts.sum()) >= np.iinfo(INDEX_DTYPE).max else INDEX_DTYPE
-    first = np.repeat(np.arange(n, dtype=work), counts)
-    other = np.concatenate([np.asarray(b, dtype=work) for b in balls]) if n else first
-    del balls
-    # Each pair once, from the end with the larger radius (the smaller index on a tie), whose
-    # ball holds it: no sort to drop the copies found from both ends.
-    ra, rb = rad[first], rad[other]
-    owner = (ra > rb) | ((ra == rb) & (first < other))
-    a, b = first[owner], other[owner]
+    tree = cKDTree(pts)
+    if (rad.max() / np.median(rad)) ** pts.shape[1] <= CANDIDATES_MAX:
+        # Radii alike: the unordered pairs within the largest radius, filtered below.
+        half = tree.query_pairs(float(rad.max()), output_type="ndarray")
+        work = np.int64 if 2 * len(half) >= np.iinfo(INDEX_DTYPE).max else INDEX_DTYPE
+        a, b = half[:, 0].astype(work), half[:, 1].astype(work)
+        del half
+    else:
+        balls = tree.query_ball_point(pts, rad, return_sorted=False)
+        counts = np.fromiter((len(b) for b in balls), dtype=np.int64, count=n)
+        work = np.int64 if 2 * int(counts.sum()) >= np.iinfo(INDEX_DTYPE).max else INDEX_DTYPE
+        first = np.repeat(np.arange(n, dtype=work), counts)
+        other = np.concatenate([np.asarray(b, dtype=work) for b in balls]) if n else first
+        del balls
+        # Each pair once, from the end with the larger radius (the smaller index on a tie),
+        # whose ball holds it: no sort to drop the copies found from both ends.
+        ra, rb = rad[first], rad[other]
+        owner = (ra > rb) | ((ra == rb) & (first < other))
+        a, b = first[owner], other[owner]
     gap = pts[b] - pts[a]
     r = np.sqrt(np.einsum("pk,pk->p", gap, gap))
     keep = r < 0.5 * (rad[a] + rad[b])
@@ -302,8 +317,12 @@ def variable_pairs(points: ArrayLike, radii: ArrayLike) -> Pairs:
             f"points: particles {int(half[k, 0])} and {int(half[k, 1])} coincide at "
             f"{pts[half[k, 0]].tolist()}"
         )
-    i, j, indptr, xt, r = _symmetric_pairs(half, pts, np.inf, work)
     index_dtype = np.int64 if n >= np.iinfo(INDEX_DTYPE).max else INDEX_DTYPE
+    if compiled.enabled():
+        # The offsets and distances on demand, as neighbour_pairs'.
+        j, indptr, _ = symmetric_pairs(half, pts, np.inf, work)
+        return Pairs(j.astype(index_dtype, copy=False), indptr, pts, float(rad.max()))
+    i, j, indptr, xt, r = _symmetric_pairs(half, pts, np.inf, work)
     return Pairs(
         j.astype(index_dtype, copy=False),
         indptr,

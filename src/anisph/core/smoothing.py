@@ -171,7 +171,7 @@ def _nearest(cloud: ParticleCloud) -> tuple[NDArray[np.float64], NDArray[np.floa
     """The distance to the farthest of the SPACING_NEIGHBOURS nearest particles (I included) and
     the local spacing s_I, each (N,)."""
     k = min(SPACING_NEIGHBOURS[cloud.dim], cloud.n)
-    distance, nearest = cKDTree(cloud.points).query(cloud.points, k=k)
+    distance, nearest = cKDTree(cloud.points).query(cloud.points, k=k, workers=-1)
     nearest = np.asarray(nearest).reshape(cloud.n, k)
     distance = np.asarray(distance).reshape(cloud.n, k)
     return distance[:, -1], np.mean(cloud.volumes[nearest], axis=1) ** (1.0 / cloud.dim)

@@ -119,7 +119,7 @@ class Geometry:
         One smoothing length h = eta dx, or one per particle, h_I = eta s_I from its local
         spacing (:attr:`h_particles`), each pair's kernel at h_IJ = (h_I + h_J) / 2 and the pairs
         those with r_IJ < 2 h_IJ; ``h`` is then the largest h_I. The compiled pair kernels
-        take one h: variable lengths run on the numpy paths. "auto": variable where the
+        take a length per particle as well. "auto": variable where the
         cloud's widest spacing asks for it (:func:`~anisph.core.smoothing.resolve`), and also,
         at eta >= 1, where one length leaves a particle's quadratic fit degenerate (decided on
         the pairs, :attr:`pairs`); :attr:`smoothing` says which.
@@ -222,20 +222,22 @@ class Geometry:
     def n(self) -> int:
         return self.cloud.n
 
-    def fused_kernel(self) -> tuple[int, float, float] | None:
-        """(code, sigma / h^d, -sigma / h^(d + 2)) of the kernel for the compiled pair kernels, or
-        None.
+    def fused_kernel(self) -> tuple[int, float, float, NDArray[np.float64]] | None:
+        """(code, sigma / h^d, -sigma / h^(d + 2), lengths) of the kernel for the compiled pair
+        kernels, or None.
 
-        None where the compiled kernels are off or the kernel is not one of
+        ``lengths``: :attr:`h_particles` with variable lengths (each pair then at h_IJ), else
+        empty. None where the compiled kernels are off or the kernel is not one of
         :mod:`anisph.core.kernels`' own (:func:`anisph.core.compiled.shapes.kernel_code`; the
         compiled kernels evaluate W and F pair by pair from the offsets, so that neither the offsets
         nor W, F are stored).
         """
         code = kernel_code(self.kernel)
-        if code is None or self.h_particles is not None:
+        if code is None:
             return None
         sigma, d = self.kernel.sigma, self.dim
-        return code, sigma / self.h**d, -sigma / self.h ** (d + 2)
+        lengths = np.zeros(0) if self.h_particles is None else self.h_particles
+        return code, sigma / self.h**d, -sigma / self.h ** (d + 2), lengths
 
     @cached_property
     def _moments(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -429,6 +431,8 @@ class Geometry:
         d = self.dim
         kernel = self.fused_kernel()
         if kernel is not None:
+            # Variable lengths grow below RCOND_FIT: the ratio must decide there as the exact one.
+            certify = RCOND_FIT if self._h_particles is not None else RCOND_MIN_LSQ
             return least_squares_inverse_rows(
                 pairs.indptr,
                 pairs.j,
@@ -436,7 +440,7 @@ class Geometry:
                 self.cloud.volumes,
                 self.h,
                 kernel,
-                RCOND_MIN_LSQ,
+                certify,
             )
         omega, phi, _ = self._fit_terms(pairs)
         k = len(phi)

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from . import runtime
 from .inverses import _certified_inverse
-from .shapes import _monomials, _offset, _shape
+from .shapes import _monomials, _offset, _pair_length, _shape
 
 
 def pair_moments(
@@ -22,15 +22,17 @@ def pair_moments(
     points: NDArray[np.float64],
     volumes: NDArray[np.float64],
     h: float,
-    kernel: tuple[int, float, float],
+    kernel: tuple[int, float, float, NDArray[np.float64]],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Gamma_I = sum_J V_J F_IJ x_IJ (x) x_IJ (N, d, d) and N_I = sum_J V_J F_IJ x_IJ (N, d), x and
     F evaluated per pair.
 
     ``kernel`` is (code of :data:`~anisph.core.compiled.shapes.KERNEL_CODES`, sigma / h^d, -sigma /
-    h^(d + 2)) (see :meth:`anisph.core.sph.Geometry.fused_kernel`).
+    h^(d + 2), lengths): every function here evaluates a pair at h, or, where ``lengths`` (N,)
+    are given (variable smoothing lengths; empty otherwise), at h_IJ = (h_I + h_J) / 2 with its
+    row's offsets over h_I (see :meth:`anisph.core.sph.Geometry.fused_kernel`).
     """
-    code, _, sf = kernel
+    code, _, sf, lengths = kernel
     n, d = points.shape
     gamma, first = np.zeros((n, d, d)), np.zeros((n, d))
     runtime.in_threads(
@@ -43,6 +45,7 @@ def pair_moments(
         float(h),
         code,
         sf,
+        lengths,
         gamma,
         first,
     )
@@ -55,7 +58,7 @@ def least_squares_inverse_rows(
     points: NDArray[np.float64],
     volumes: NDArray[np.float64],
     h: float,
-    kernel: tuple[int, float, float],
+    kernel: tuple[int, float, float, NDArray[np.float64]],
     certify: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The first d rows of A_I^{-1} (N, d, k) and lambda_min / lambda_max of A_I (N,), A_I = sum_J
@@ -68,7 +71,7 @@ def least_squares_inverse_rows(
     3D); only the gradient rows of the inverse enter the weights. A check ``ratio >= certify``
     therefore decides as the exact ratio would.
     """
-    code, sw, _ = kernel
+    code, sw, _, lengths = kernel
     n, d = points.shape
     k = d * (d + 3) // 2
     inv, ratio = np.empty((n, d, k)), np.empty(n)
@@ -82,6 +85,7 @@ def least_squares_inverse_rows(
         float(h),
         code,
         sw,
+        lengths,
         k,
         float(certify),
         inv,
@@ -96,19 +100,19 @@ def gradient_weights(
     points: NDArray[np.float64],
     volumes: NDArray[np.float64],
     h: float,
-    kernel: tuple[int, float, float],
+    kernel: tuple[int, float, float, NDArray[np.float64]],
     method: str,
     inverse: NDArray[np.float64],
 ) -> NDArray[np.float64]:
     """Gradient weights w_IJ (P, d): "sph" V_J F_IJ C_I^{-T} x_IJ (``inverse`` C_I^{-1}, (N, d, d));
     "quadratic" V_J W_IJ / h (A_I^{-1} phi_IJ)[:d] (``inverse``: the first d rows of A_I^{-1}, (N,
     d, k), :func:`least_squares_inverse_rows`)."""
-    code, sw, sf = kernel
+    code, sw, sf, lengths = kernel
     pts = np.ascontiguousarray(points)
     if method == "sph":
-        rows, factor = np.ascontiguousarray(np.swapaxes(inverse, 1, 2)), sf
+        rows = np.ascontiguousarray(np.swapaxes(inverse, 1, 2))
     else:
-        rows, factor = np.ascontiguousarray(inverse), sw / h
+        rows = np.ascontiguousarray(inverse)
     out = np.empty((len(j), pts.shape[1]))
     runtime.in_threads(
         _gradient_weights,
@@ -119,7 +123,9 @@ def gradient_weights(
         volumes,
         float(h),
         code,
-        float(factor),
+        sw,
+        sf,
+        lengths,
         method == "quadratic",
         rows,
         out,
@@ -133,7 +139,7 @@ def spherical_pairs(
     points: NDArray[np.float64],
     volumes: NDArray[np.float64],
     h: float,
-    kernel: tuple[int, float, float],
+    kernel: tuple[int, float, float, NDArray[np.float64]],
     m: NDArray[np.float64],
     harmonic: bool,
     kappa: NDArray[np.float64],
@@ -145,7 +151,7 @@ def spherical_pairs(
 
     Empty ``moment`` and ``weights`` (shape (0, d)) drop the moment term.
     """
-    code, _, sf = kernel
+    code, _, sf, lengths = kernel
     out = np.empty(len(j))
     runtime.in_threads(
         _spherical,
@@ -157,6 +163,7 @@ def spherical_pairs(
         float(h),
         code,
         sf,
+        lengths,
         m,
         harmonic,
         kappa,
@@ -173,13 +180,13 @@ def fourth_moment_systems(
     points: NDArray[np.float64],
     volumes: NDArray[np.float64],
     h: float,
-    kernel: tuple[int, float, float],
+    kernel: tuple[int, float, float, NDArray[np.float64]],
     index: NDArray[np.int64],
 ) -> NDArray[np.float64]:
     """S_I[p, q] = mu_p mu_q sum_J V_J F_IJ x^a x^b x^c x^e / r_IJ^2, (N, k, k), (a, b) = index[p],
     (c, e) = index[q], mu = 1 on and 2 off the diagonal: the full-moment scheme's systems
     (:func:`anisph.operators.full_moment.moment_coefficients`), with x and F per pair."""
-    code, _, sf = kernel
+    code, _, sf, lengths = kernel
     n = points.shape[0]
     k = len(index)
     out = np.zeros((n, k, k))
@@ -193,6 +200,7 @@ def fourth_moment_systems(
         float(h),
         code,
         sf,
+        lengths,
         np.ascontiguousarray(index, dtype=np.int64),
         out,
     )
@@ -205,7 +213,7 @@ def full_moment_weights(
     points: NDArray[np.float64],
     volumes: NDArray[np.float64],
     h: float,
-    kernel: tuple[int, float, float],
+    kernel: tuple[int, float, float, NDArray[np.float64]],
     index: NDArray[np.int64],
     coefficients: NDArray[np.float64],
     extra: NDArray[np.float64],
@@ -214,7 +222,7 @@ def full_moment_weights(
     """w_IJ + c_I . g_IJ (P,): w_IJ = 2 V_J F_IJ / r_IJ^2 sum_p coefficients[I, p] x^a x^b,
     (a, b) = index[p], c_I = extra_I - sum_J w_IJ x_IJ, g the gradient weights (P, d); one pass
     per row, no per-pair temporaries."""
-    code, _, sf = kernel
+    code, _, sf, lengths = kernel
     out = np.empty(len(j))
     runtime.in_threads(
         _full_moment,
@@ -226,6 +234,7 @@ def full_moment_weights(
         float(h),
         code,
         sf,
+        lengths,
         np.ascontiguousarray(index, dtype=np.int64),
         np.ascontiguousarray(coefficients),
         np.ascontiguousarray(extra),
@@ -236,7 +245,9 @@ def full_moment_weights(
 
 
 @runtime.jit_kernel
-def _fourth_moments(lo, hi, indptr, j, pts, vol, h, code, sf, index, out):  # pragma: no cover
+def _fourth_moments(
+    lo, hi, indptr, j, pts, vol, h, code, sf, lengths, index, out
+):  # pragma: no cover - compiled
     dim = pts.shape[1]
     k = index.shape[0]
     x = np.empty(dim)
@@ -245,7 +256,8 @@ def _fourth_moments(lo, hi, indptr, j, pts, vol, h, code, sf, index, out):  # pr
         for e in range(indptr[i], indptr[i + 1]):
             b = j[e]
             r = _offset(pts, i, b, x)
-            base = vol[b] * (sf * _shape(r / h, code, dim)[1]) / (r * r)
+            hp, _, sfp = _pair_length(lengths, i, b, h, 0.0, sf, dim)
+            base = vol[b] * (sfp * _shape(r / hp, code, dim)[1]) / (r * r)
             for p in range(k):
                 mu = 1.0 if index[p, 0] == index[p, 1] else 2.0
                 mono[p] = mu * x[index[p, 0]] * x[index[p, 1]]
@@ -260,7 +272,7 @@ def _fourth_moments(lo, hi, indptr, j, pts, vol, h, code, sf, index, out):  # pr
 
 @runtime.jit_kernel
 def _full_moment(
-    lo, hi, indptr, j, pts, vol, h, code, sf, index, coef, extra, grad, out
+    lo, hi, indptr, j, pts, vol, h, code, sf, lengths, index, coef, extra, grad, out
 ):  # pragma: no cover - compiled
     dim = pts.shape[1]
     k = index.shape[0]
@@ -275,7 +287,8 @@ def _full_moment(
             quad = 0.0
             for p in range(k):
                 quad += coef[i, p] * x[index[p, 0]] * x[index[p, 1]]
-            w = 2.0 * vol[b] * (sf * _shape(r / h, code, dim)[1]) / (r * r) * quad
+            hp, _, sfp = _pair_length(lengths, i, b, h, 0.0, sf, dim)
+            w = 2.0 * vol[b] * (sfp * _shape(r / hp, code, dim)[1]) / (r * r) * quad
             out[e] = w
             for a in range(dim):
                 corr[a] -= w * x[a]
@@ -285,14 +298,15 @@ def _full_moment(
 
 
 @runtime.jit_kernel
-def _moments(lo, hi, indptr, j, pts, vol, h, code, sf, gamma, first):  # pragma: no cover - compiled
+def _moments(lo, hi, indptr, j, pts, vol, h, code, sf, lengths, gamma, first):  # pragma: no cover
     dim = pts.shape[1]
     x = np.empty(dim)
     for i in range(lo, hi):
         for e in range(indptr[i], indptr[i + 1]):
             b = j[e]
             r = _offset(pts, i, b, x)
-            vf = vol[b] * (sf * _shape(r / h, code, dim)[1])
+            hp, _, sfp = _pair_length(lengths, i, b, h, 0.0, sf, dim)
+            vf = vol[b] * (sfp * _shape(r / hp, code, dim)[1])
             for a in range(dim):
                 first[i, a] += vf * x[a]
                 for c in range(a, dim):
@@ -304,7 +318,7 @@ def _moments(lo, hi, indptr, j, pts, vol, h, code, sf, gamma, first):  # pragma:
 
 @runtime.jit_kernel
 def _normal_inverse(
-    lo, hi, indptr, j, pts, vol, h, code, sw, k, certify, inv, ratio
+    lo, hi, indptr, j, pts, vol, h, code, sw, lengths, k, certify, inv, ratio
 ):  # pragma: no cover - compiled
     dim = pts.shape[1]
     x = np.empty(dim)
@@ -319,8 +333,9 @@ def _normal_inverse(
         for e in range(indptr[i], indptr[i + 1]):
             b = j[e]
             r = _offset(pts, i, b, x)
-            omega = vol[b] * (sw * _shape(r / h, code, dim)[0])
-            _monomials(x, h, phi, dim)
+            hp, swp, _ = _pair_length(lengths, i, b, h, sw, 0.0, dim)
+            omega = vol[b] * (swp * _shape(r / hp, code, dim)[0])
+            _monomials(x, h if lengths.shape[0] == 0 else lengths[i], phi, dim)
             for m in range(k):
                 wm = omega * phi[m]
                 for q in range(m, k):
@@ -333,9 +348,9 @@ def _normal_inverse(
 
 @runtime.jit_kernel
 def _gradient_weights(
-    lo, hi, indptr, j, pts, vol, h, code, factor, quadratic, rows, out
+    lo, hi, indptr, j, pts, vol, h, code, sw, sf, lengths, quadratic, rows, out
 ):  # pragma: no cover - compiled
-    # w_IJ = factor V_J K(r_IJ) rows_I phi_IJ: K = W and phi the monomials (quadratic), or
+    # w_IJ = V_J K(r_IJ) rows_I phi_IJ: K = W / h_I and phi the monomials (quadratic), or
     # K = F and phi = x_IJ (sph, rows = C_I^{-T}).
     dim = pts.shape[1]
     k = rows.shape[2]
@@ -345,11 +360,14 @@ def _gradient_weights(
         for e in range(indptr[i], indptr[i + 1]):
             b = j[e]
             r = _offset(pts, i, b, x)
-            value, dfz = _shape(r / h, code, dim)
-            scale = vol[b] * factor * (value if quadratic else dfz)
+            hp, swp, sfp = _pair_length(lengths, i, b, h, sw, sf, dim)
+            value, dfz = _shape(r / hp, code, dim)
             if quadratic:
-                _monomials(x, h, phi, dim)
+                hr = h if lengths.shape[0] == 0 else lengths[i]
+                scale = vol[b] * swp / hr * value
+                _monomials(x, hr, phi, dim)
             else:
+                scale = vol[b] * sfp * dfz
                 for a in range(dim):
                     phi[a] = x[a]
             for a in range(dim):
@@ -361,7 +379,7 @@ def _gradient_weights(
 
 @runtime.jit_kernel
 def _spherical(
-    lo, hi, indptr, j, pts, vol, h, code, sf, m, harmonic, kappa, moment, w, out
+    lo, hi, indptr, j, pts, vol, h, code, sf, lengths, m, harmonic, kappa, moment, w, out
 ):  # pragma: no cover - compiled
     dim = pts.shape[1]
     with_moment = len(moment) > 0
@@ -373,7 +391,8 @@ def _spherical(
             r = _offset(pts, i, b, x)
             mj = m[b]
             c = 4.0 * mi * mj / (mi + mj) if harmonic else mi + mj
-            v = c * (vol[b] * (sf * _shape(r / h, code, dim)[1]))
+            hp, _, sfp = _pair_length(lengths, i, b, h, 0.0, sf, dim)
+            v = c * (vol[b] * (sfp * _shape(r / hp, code, dim)[1]))
             if with_moment:
                 for a in range(dim):
                     v -= moment[i, a] * w[e, a]

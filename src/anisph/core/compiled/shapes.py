@@ -55,6 +55,18 @@ def _offset(pts, i, b, x):  # pragma: no cover - compiled
 
 
 @runtime.jit_helper
+def _pair_length(lengths, i, b, h, sw, sf, dim):  # pragma: no cover - compiled
+    """(h_IJ, sw_IJ, sf_IJ): h, sw = sigma / h^d and sf = -sigma / h^(d + 2) themselves, or, with
+    variable ``lengths``, at h_IJ = (h_I + h_J) / 2."""
+    if lengths.shape[0] == 0:
+        return h, sw, sf
+    hp = 0.5 * (lengths[i] + lengths[b])
+    ratio = h / hp
+    scale = ratio**dim
+    return hp, sw * scale, sf * scale * ratio * ratio
+
+
+@runtime.jit_helper
 def _monomials(x, h, phi, dim):  # pragma: no cover - compiled
     for a in range(dim):
         phi[a] = x[a] / h
