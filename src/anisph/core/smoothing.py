@@ -11,8 +11,8 @@ smoothing length would leave the coarsest particles without neighbours: where th
 spacing V_I^(1/d) exceeds VARIABLE_REACH max(eta, 1) dx (a strongly graded cloud, :func:`graded`,
 decided here by :func:`resolve`), or, at eta >= 1, where one length leaves some particle's
 quadratic fit singular (decided on the pairs by :class:`~anisph.core.sph.Geometry`); else
-"uniform", which keeps the compiled kernels and, on a mildly graded cloud, the smaller error (its
-h is smaller where the cloud is coarse).
+"uniform", the cheaper (one search radius, no lengths to find) and, on a mildly graded cloud, the
+more accurate (its h is smaller where the cloud is coarse).
 """
 
 from __future__ import annotations
