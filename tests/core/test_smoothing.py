@@ -253,3 +253,18 @@ def test_variable_pairs_of_alike_radii_are_those_of_a_brute_force_search():
     found[pairs.i, pairs.j] = True
     assert (found == expected).all() and len(pairs) == expected.sum()
     assert (np.diff(pairs.i) >= 0).all()
+
+
+@pytest.mark.parametrize("scheme", ["full-moment", "lukyanov-vuik", "mfdm"])
+def test_a_four_to_one_graded_cloud_converges_at_second_order(scheme):
+    # Issue 26: the spacing grows smoothly from s0 to 4 s0 across the unit square, the seed
+    # problem, variable lengths named (auto's choice may differ between the levels of a study
+    # near its threshold: benchmarks/README.md).
+    case = anisph.cases.get_case("seed")
+    spacings, errors = [], []
+    for s0 in (0.02, 0.01, 0.005):
+        cloud = anisph.fill(Box((0, 0), (1, 1)), lambda x, s0=s0: s0 * (1 + 3 * x[:, 0]), 0.3, 0)
+        solution = anisph.solve(case.problem(cloud), scheme=scheme, smoothing="variable")
+        spacings.append(s0)
+        errors.append(anisph.errors(solution)["e_p"])
+    assert fit_rate(spacings, errors)[1] >= 1.8
