@@ -268,3 +268,12 @@ def test_a_four_to_one_graded_cloud_converges_at_second_order(scheme):
         spacings.append(s0)
         errors.append(anisph.errors(solution)["e_p"])
     assert fit_rate(spacings, errors)[1] >= 1.8
+
+
+@pytest.mark.parametrize("spread", [0.1, 5.0])
+def test_variable_pairs_refuse_coinciding_points(spread):
+    # Both searches (radii alike, and one ball per particle) name the pair.
+    pts = np.vstack([np.random.default_rng(2).random((50, 2)), [[0.5, 0.5], [0.5, 0.5]]])
+    radii = 0.3 * (1 + spread * pts[:, 0])
+    with pytest.raises(ValueError, match="particles 50 and 51 coincide"):
+        variable_pairs(pts, radii)

@@ -289,10 +289,19 @@ def variable_pairs(points: ArrayLike, radii: ArrayLike) -> Pairs:
     if rad.shape != (n,) or not (np.isfinite(rad).all() and (rad > 0).all()):
         raise ValueError(f"radii must be ({n},) positive finite radii, got shape {rad.shape}")
     tree = cKDTree(pts)
-    if (rad.max() / np.median(rad)) ** pts.shape[1] <= CANDIDATES_MAX:
+    index_dtype = np.int64 if n >= np.iinfo(INDEX_DTYPE).max else INDEX_DTYPE
+    alike = (rad.max() / np.median(rad)) ** pts.shape[1] <= CANDIDATES_MAX
+    if alike:
         # Radii alike: the unordered pairs within the largest radius, filtered below.
         half = tree.query_pairs(float(rad.max()), output_type="ndarray")
         work = np.int64 if 2 * len(half) >= np.iinfo(INDEX_DTYPE).max else INDEX_DTYPE
+        if compiled.enabled():
+            # Filtered and grouped by row in one compiled pass, offsets on demand.
+            j, indptr, coincident = symmetric_pairs(half, pts, np.inf, work, radii=rad)
+            if coincident is not None:
+                a0, b0 = coincident
+                raise ValueError(f"points: particles {a0} and {b0} coincide at {pts[a0].tolist()}")
+            return Pairs(j.astype(index_dtype, copy=False), indptr, pts, float(rad.max()))
         a, b = half[:, 0].astype(work), half[:, 1].astype(work)
         del half
     else:
@@ -317,7 +326,6 @@ def variable_pairs(points: ArrayLike, radii: ArrayLike) -> Pairs:
             f"points: particles {int(half[k, 0])} and {int(half[k, 1])} coincide at "
             f"{pts[half[k, 0]].tolist()}"
         )
-    index_dtype = np.int64 if n >= np.iinfo(INDEX_DTYPE).max else INDEX_DTYPE
     if compiled.enabled():
         # The offsets and distances on demand, as neighbour_pairs'.
         j, indptr, _ = symmetric_pairs(half, pts, np.inf, work)

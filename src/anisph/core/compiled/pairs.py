@@ -10,9 +10,14 @@ from . import runtime
 
 
 def symmetric_pairs(
-    half: NDArray[np.integer], points: NDArray[np.float64], radius: float, index_dtype: type
+    half: NDArray[np.integer],
+    points: NDArray[np.float64],
+    radius: float,
+    index_dtype: type,
+    radii: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.integer], NDArray[np.int64], tuple[int, int] | None]:
-    """Both orientations of the unordered pairs ``half`` with r < radius, grouped by row.
+    """Both orientations of the unordered pairs ``half`` with r < radius (with ``radii`` R_I: r <
+    (R_I + R_J) / 2), grouped by row.
 
     Returns ``(j, indptr, coincident)``: within a row, the pairs with I first in ``half`` come
     first, in their order, then those with I second (the order of the numpy path); ``coincident``
@@ -21,7 +26,8 @@ def symmetric_pairs(
     """
     pts = np.ascontiguousarray(points)
     n = len(pts)
-    keep, first, zero = runtime.call(_pair_counts, half, pts, float(radius), n)
+    per = np.zeros(0) if radii is None else np.ascontiguousarray(radii, dtype=np.float64)
+    keep, first, zero = runtime.call(_pair_counts, half, pts, float(radius), per, n)
     counts = first[0] + first[1]
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(counts, out=indptr[1:])
@@ -54,7 +60,7 @@ def bandwidth(indptr: NDArray[np.int64], j: NDArray[np.integer]) -> int:
 
 
 @runtime.jit_kernel
-def _pair_counts(half, pts, radius, n):  # pragma: no cover - compiled
+def _pair_counts(half, pts, radius, radii, n):  # pragma: no cover - compiled
     keep = np.empty(len(half), dtype=np.bool_)
     counts = np.zeros((2, n), dtype=np.int64)
     dim = pts.shape[1]
@@ -69,7 +75,8 @@ def _pair_counts(half, pts, radius, n):  # pragma: no cover - compiled
         if r2 == 0.0 and zero < 0:
             zero = p
         # query_pairs keeps r <= radius; the kernels need the strict r < 2h.
-        keep[p] = np.sqrt(r2) < radius
+        bound = radius if len(radii) == 0 else 0.5 * (radii[a] + radii[b])
+        keep[p] = np.sqrt(r2) < bound
         if keep[p]:
             counts[0, a] += 1
             counts[1, b] += 1
