@@ -254,7 +254,10 @@ class Geometry:
         With ``smoothing="auto"`` resolved to one length, the quadratic fit's normal matrices are
         formed here (and kept for :attr:`least_squares_gradient_weights`): where one of them is
         degenerate the geometry takes variable lengths instead (``smoothing`` becomes
-        "variable"), before anything has used the pairs.
+        "variable"), before anything has used the pairs. Variable lengths of its own (not
+        given) start from :func:`~anisph.core.smoothing.starting_lengths`, and the same fit on
+        their pairs says which must grow (:func:`~anisph.core.smoothing.grown_lengths`; the pairs
+        are then searched again at the grown lengths).
         """
         may_grow, self._may_grow = self._may_grow, False
         support = self.kernel.support
