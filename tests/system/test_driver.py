@@ -388,3 +388,20 @@ def test_kernel_scheme_on_a_cloud_without_boundary_particles_warns():
 
     assert off(kernel[cells]) < 0.1
     assert off(cut) > 3 * off(kernel[cells])
+
+
+def test_a_cell_scheme_never_builds_the_kernel_pairs(monkeypatch):
+    # smoothing="auto" decides on the kernel pairs when they are built; voronoi never needs them,
+    # and reporting h and the smoothing in the solve's info must not build them either (on
+    # SPE10's 1.2e6 cells that cost 30 s).
+    from anisph.core import sph
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the kernel pairs were built")
+
+    monkeypatch.setattr(sph, "neighbour_pairs", refuse)
+    monkeypatch.setattr(sph, "variable_pairs", refuse)
+    cloud = anisph.jitter(anisph.lattice((12, 12)), 0.3)
+    solution = anisph.solve(anisph.cases.get_case("layered").problem(cloud), scheme="voronoi")
+    assert solution.info["pairs"] == 0
+    assert solution.info["smoothing"] == "uniform" and solution.info["h"] > 0

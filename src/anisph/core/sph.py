@@ -182,6 +182,12 @@ class Geometry:
         if self._may_grow or self._grows:
             self.pairs  # noqa: B018
 
+    def lengths_in_effect(self) -> tuple[str, float]:
+        """(:attr:`smoothing`, :attr:`h`) as they stand, without building the pairs to settle
+        them: until the pairs are built nothing has used the lengths (a cell scheme never
+        builds them), and the choice made so far is the one in effect."""
+        return self._smoothing, self._h
+
     @property
     def smoothing(self) -> str:
         """ "uniform" or "variable": the smoothing lengths in effect."""

@@ -321,12 +321,13 @@ def solve(
     if not unassembled:
         _warn_unstable(A, problem, disc.scheme)
 
+    smoothing_in_effect, h_in_effect = geometry.lengths_in_effect()
     info: dict[str, Any] = {
         "scheme": disc.scheme,
         "auto": chosen,
         "eta": geometry.eta,
         "kernel": geometry.kernel.name,
-        "h": geometry.h,
+        "h": h_in_effect,
         "n": problem.cloud.n,
         "dim": problem.cloud.dim,
         "pairs": 0 if pairs is None else len(pairs),
@@ -335,7 +336,7 @@ def solve(
         "matrix_free": unassembled,
         "flux_method": flux,
         "gradient": geometry.gradient_method,
-        "smoothing": geometry.smoothing,
+        "smoothing": smoothing_in_effect,
         "compiled": compiled.enabled(),
     }
     # The scheme's diagnostics join info without overriding the system's own keys (its nnz is L's).
