@@ -21,7 +21,6 @@ from anisph.core.smoothing import (
     check_smoothing,
     fit_rcond,
     resolve,
-    smoothing_lengths,
 )
 from anisph.core.sph import Geometry
 
@@ -87,9 +86,14 @@ def test_pair_kernels_are_symmetric_and_sums_exact_for_quadratics():
     np.testing.assert_allclose(geo.gradient(p), exact, atol=1e-8)
 
 
+def lengths(cloud, eta):
+    """The variable lengths of a geometry of ``cloud`` at ``eta`` (grown where needed)."""
+    return Geometry(cloud, eta, smoothing="variable").h_particles
+
+
 def test_smoothing_lengths_follow_the_grading():
     cloud = graded(0.01)
-    h = smoothing_lengths(cloud, 2.0, get_kernel("cubic", 2))
+    h = lengths(cloud, 2.0)
     x = cloud.points[:, 0]
     fine = np.median(h[(x < 0.1) & ~cloud.boundary])
     coarse = np.median(h[(x > 0.9) & ~cloud.boundary])
@@ -101,7 +105,7 @@ def test_every_support_reaches_the_nearest_neighbours_even_at_small_eta():
     # eta s_I alone leaves a corner's quarter cell 4 neighbours at eta 1; the floor r_I / support
     # keeps SPACING_NEIGHBOURS - 1 of them within 2 h_I at any eta.
     cloud = graded(0.01)
-    h = smoothing_lengths(cloud, 0.5, get_kernel("cubic", 2))
+    h = lengths(cloud, 0.5)
     d = np.linalg.norm(cloud.points[:, None, :] - cloud.points[None, :, :], axis=2)
     inside = (d <= 2.0 * h[:, None] * (1 + 1e-12)).sum(axis=1) - 1
     assert inside.min() >= SPACING_NEIGHBOURS[2] - 1
@@ -195,7 +199,7 @@ def test_lengths_grow_until_no_fit_is_degenerate():
     start = np.maximum(1.3 * spacing, distance[:, -1] / kernel.support)
     degenerate = fit_rcond(cloud, start, kernel, np.arange(cloud.n)) < RCOND_FIT
     assert degenerate.mean() > 0.5
-    h = smoothing_lengths(cloud, 1.3, kernel)
+    h = lengths(cloud, 1.3)
     assert (fit_rcond(cloud, h, kernel, np.arange(cloud.n)) >= RCOND_FIT).all()
     steps = np.log(h / start) / np.log(GROWTH)
     np.testing.assert_allclose(steps, np.round(steps), atol=1e-9)

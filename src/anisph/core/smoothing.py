@@ -5,7 +5,8 @@
 s_I = (mean of V_J over the SPACING_NEIGHBOURS nearest particles J, I included)^(1/d), the local
 spacing the volumes give, no shorter than the support needs to reach those neighbours, and grown
 where they are still degenerate for a quadratic fit (a thin layer under wide cells, the edge of a
-grid whose cells are 10:1; :func:`smoothing_lengths`); a pair's kernel takes h_IJ = (h_I + h_J) /
+grid whose cells are 10:1; :func:`starting_lengths`, :func:`grown_lengths`, applied by
+:class:`~anisph.core.sph.Geometry` on its pairs); a pair's kernel takes h_IJ = (h_I + h_J) /
 2, so that W_IJ = W_JI and every pair sum stays symmetric. ``"auto"`` takes "variable" where one
 smoothing length would leave the coarsest particles without neighbours: where the widest interior
 spacing V_I^(1/d) exceeds VARIABLE_REACH max(eta, 1) dx (a strongly graded cloud, :func:`graded`,
@@ -42,7 +43,7 @@ particle's half cell counts with its neighbours' whole ones."""
 
 
 GROWTH = 1.25
-"""Factor by which :func:`smoothing_lengths` lengthens h_I, step by step, while the particle's
+"""Factor by which :func:`grown_lengths` lengthens h_I, step by step, while the particle's
 neighbours are degenerate."""
 
 GROWTH_STEPS = 16
@@ -50,7 +51,7 @@ GROWTH_STEPS = 16
 
 RCOND_FIT = 1e-8
 """lambda_min / lambda_max of the quadratic fit's normal matrix (offsets over h_I) below which
-:func:`smoothing_lengths` lengthens h_I: 1e4 times the geometry's failure threshold, so that a
+:func:`grown_lengths` lengthens h_I: 1e4 times the geometry's failure threshold, so that a
 grown support is well posed, not merely non-singular; a full support's ratio is 1e-2."""
 
 
@@ -85,15 +86,6 @@ def graded(widest: float, eta: float) -> bool:
     VARIABLE_REACH max(eta, 1) dx. A support below 2 dx (eta < 1) is a lattice's choice, a stencil
     of the nearest neighbours alone, which one length keeps."""
     return widest > VARIABLE_REACH * max(eta, 1.0)
-
-
-def smoothing_lengths(cloud: ParticleCloud, eta: float, kernel: Kernel) -> NDArray[np.float64]:
-    """h_I, (N,): :func:`starting_lengths`, then :func:`grown_lengths` from every particle.
-
-    (:class:`~anisph.core.sph.Geometry` does the same, the first check from its own pairs.)
-    """
-    h = starting_lengths(cloud, eta, kernel.support)
-    return grown_lengths(cloud, h, kernel, np.arange(cloud.n))
 
 
 def starting_lengths(cloud: ParticleCloud, eta: float, support: float) -> NDArray[np.float64]:
@@ -138,7 +130,7 @@ def fit_rcond(
     """lambda_min / lambda_max of the quadratic fit's normal matrix A_I of each particle in
     ``rows`` (:func:`grown_lengths`), at the pairs r_IJ < support (h_I + h_J) / 2; 0 where
     A_I vanishes."""
-    pts, d = cloud.points, cloud.dim
+    pts = cloud.points
     # A pair within support h_IJ of I lies within support (h_I + max h) / 2 of it.
     balls = cKDTree(pts).query_ball_point(
         pts[rows], 0.5 * kernel.support * (h[rows] + h.max()), return_sorted=False
@@ -153,15 +145,34 @@ def fit_rcond(
     keep = (r > 0) & (r < kernel.support * h_pair)
     row, other, i, x, r, h_pair = row[keep], other[keep], i[keep], x[keep], r[keep], h_pair[keep]
     omega = cloud.volumes[other] * kernel.value(r, h_pair)
-    s = x / h[i][:, None]
-    phi = [s[:, a] for a in range(d)] + [s[:, a] * s[:, b] for a in range(d) for b in range(a, d)]
+    phi = quadratic_monomials(x / h[i][:, None])
+    return spread(normal_matrices(row, omega, phi, len(rows)))
+
+
+def quadratic_monomials(s: NDArray[np.float64]) -> list[NDArray[np.float64]]:
+    """phi = (s_a, s_a s_b for a <= b): the quadratic fit's monomials of the scaled offsets s
+    (P, d), k = d (d + 3) / 2 arrays of (P,)."""
+    d = s.shape[1]
+    return [s[:, a] for a in range(d)] + [s[:, a] * s[:, b] for a in range(d) for b in range(a, d)]
+
+
+def normal_matrices(
+    row: NDArray[np.integer], omega: NDArray[np.float64], phi: list[NDArray[np.float64]], n: int
+) -> NDArray[np.float64]:
+    """A_I = sum over the pairs of row I of omega phi phi^T, (n, k, k)."""
     k = len(phi)
-    normal = np.empty((len(rows), k, k))
+    normal = np.empty((n, k, k))
     for m in range(k):
         wphi = omega * phi[m]
         for q in range(m, k):
-            normal[:, m, q] = np.bincount(row, wphi * phi[q], minlength=len(rows))
+            normal[:, m, q] = np.bincount(row, wphi * phi[q], minlength=n)
             normal[:, q, m] = normal[:, m, q]
+    return normal
+
+
+def spread(normal: NDArray[np.float64]) -> NDArray[np.float64]:
+    """lambda_min / lambda_max of each symmetric matrix of ``normal`` (n, k, k); 0 where it
+    vanishes."""
     lam = np.linalg.eigvalsh(normal)
     top = np.where(lam[:, -1] > 0, lam[:, -1], 1.0)
     return np.where(lam[:, -1] > 0, lam[:, 0] / top, 0.0)

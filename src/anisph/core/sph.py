@@ -11,6 +11,7 @@ several schemes (and the flux reconstruction) share the pair search and the grad
 from __future__ import annotations
 
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -31,7 +32,16 @@ from .compiled.inverses import small_inverse
 from .compiled.shapes import kernel_code
 from .kernels import DEFAULT_KERNEL, Kernel, get_kernel
 from .neighbours import Pairs, neighbour_pairs, variable_pairs
-from .smoothing import RCOND_FIT, check_smoothing, grown_lengths, resolve, starting_lengths
+from .smoothing import (
+    RCOND_FIT,
+    check_smoothing,
+    grown_lengths,
+    normal_matrices,
+    quadratic_monomials,
+    resolve,
+    spread,
+    starting_lengths,
+)
 from .tensors import pair_tensor_products
 
 RCOND_MIN = 1e-8
@@ -245,13 +255,21 @@ class Geometry:
         lengths = np.zeros(0) if self.h_particles is None else self.h_particles
         return code, sigma / self.h**d, -sigma / self.h ** (d + 2), lengths
 
+    def fused_pairs(self, pairs: Pairs | None = None) -> tuple[Any, ...] | None:
+        """(indptr, j, points, volumes, h, :meth:`fused_kernel`) of ``pairs`` (default
+        :attr:`pairs`): the leading arguments of every compiled pair kernel
+        (:mod:`anisph.core.compiled.geometry`), or None where :meth:`fused_kernel` is."""
+        kernel = self.fused_kernel()
+        if kernel is None:
+            return None
+        pairs = self.pairs if pairs is None else pairs
+        return pairs.indptr, pairs.j, self.cloud.points, self.cloud.volumes, self.h, kernel
+
     @cached_property
     def _moments(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        kernel = self.fused_kernel()
-        assert kernel is not None
-        return pair_moments(
-            self.pairs.indptr, self.pairs.j, self.cloud.points, self.cloud.volumes, self.h, kernel
-        )
+        fused = self.fused_pairs()
+        assert fused is not None
+        return pair_moments(*fused)
 
     @cached_property
     def pairs(self) -> Pairs:
@@ -419,50 +437,24 @@ class Geometry:
     @cached_property
     def sph_gradient_weights(self) -> NDArray[np.float64]:
         """V_J g~_IJ, (P, d): <grad p>_I = sum_J V_J (p_J - p_I) g~_IJ, exact for linear p."""
-        kernel = self.fused_kernel()
-        if kernel is not None:
-            pairs = self.pairs
-            return gradient_weights(
-                pairs.indptr,
-                pairs.j,
-                self.cloud.points,
-                self.cloud.volumes,
-                self.h,
-                kernel,
-                "sph",
-                self.correction_inverse,
-            )
+        fused = self.fused_pairs()
+        if fused is not None:
+            return gradient_weights(*fused, "sph", self.correction_inverse)
         return self._corrected_x(self.vf)
 
     def _least_squares_fit(self, pairs: Pairs) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The first d rows of A_I^{-1} (N, d, k; NaN where A_I is ill-conditioned) and lambda_min /
         lambda_max of A_I (N,) on ``pairs`` (:attr:`least_squares_gradient_weights`)."""
         d = self.dim
-        kernel = self.fused_kernel()
-        if kernel is not None:
+        fused = self.fused_pairs(pairs)
+        if fused is not None:
             # Variable lengths grow below RCOND_FIT: the ratio must decide there as the exact one.
             certify = RCOND_FIT if self._h_particles is not None else RCOND_MIN_LSQ
-            return least_squares_inverse_rows(
-                pairs.indptr,
-                pairs.j,
-                self.cloud.points,
-                self.cloud.volumes,
-                self.h,
-                kernel,
-                certify,
-            )
+            return least_squares_inverse_rows(*fused, certify)
         omega, phi, _ = self._fit_terms(pairs)
-        k = len(phi)
-        normal = np.empty((self.n, k, k))
-        for m in range(k):
-            wphi = omega * phi[m]
-            for q in range(m, k):
-                normal[:, m, q] = row_sums(pairs, wphi * phi[q])
-                normal[:, q, m] = normal[:, m, q]
-        lam = np.linalg.eigvalsh(normal)
-        top = np.where(lam[:, -1] > 0, lam[:, -1], 1.0)
-        rcond = np.where(lam[:, -1] > 0, lam[:, 0] / top, 0.0)
-        inv = np.full((self.n, d, k), np.nan)
+        normal = normal_matrices(pairs.i, omega, phi, self.n)
+        rcond = spread(normal)
+        inv = np.full((self.n, d, len(phi)), np.nan)
         good = rcond >= RCOND_MIN_LSQ
         inv[good] = np.linalg.inv(normal[good])[:, :d, :]
         return inv, rcond
@@ -472,16 +464,12 @@ class Geometry:
     ) -> tuple[NDArray[np.float64], list[NDArray[np.float64]], float | NDArray[np.float64]]:
         """V_J W_IJ, the monomials phi_IJ (k arrays of (P,)) and h_I per pair (or h), on
         ``pairs`` (which may not yet be :attr:`pairs`)."""
-        d = self.dim
         hp = self.h_particles
         h_rows: float | NDArray[np.float64] = self.h if hp is None else hp[pairs.i]
         h_pair = self.h if hp is None else 0.5 * (hp[pairs.i] + hp[pairs.j])
         omega = self.cloud.volumes[pairs.j] * self.kernel.value(pairs.r, h_pair)
         s = pairs.x / (h_rows[:, None] if isinstance(h_rows, np.ndarray) else h_rows)
-        phi = [s[:, a] for a in range(d)] + [
-            s[:, a] * s[:, b] for a in range(d) for b in range(a, d)
-        ]
-        return omega, phi, h_rows
+        return omega, quadratic_monomials(s), h_rows
 
     @cached_property
     def _fit(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -515,18 +503,9 @@ class Geometry:
                 "pass smoothing='variable' (lengths grown where neighbours are degenerate) or use "
                 "the 'sph' gradient."
             )
-        kernel = self.fused_kernel()
-        if kernel is not None:
-            return gradient_weights(
-                pairs.indptr,
-                pairs.j,
-                self.cloud.points,
-                self.cloud.volumes,
-                self.h,
-                kernel,
-                "quadratic",
-                inv,
-            )
+        fused = self.fused_pairs()
+        if fused is not None:
+            return gradient_weights(*fused, "quadratic", inv)
         omega, phi, h_rows = self._fit_terms(pairs)
         rows = [[np.ascontiguousarray(inv[:, a, m]) for m in range(k)] for a in range(d)]
         out = np.empty((d, len(pairs)))

@@ -60,18 +60,9 @@ def _multiplicity(index: list[tuple[int, int]]) -> NDArray[np.float64]:
 
 def _systems(geometry: Geometry, index: list[tuple[int, int]]) -> NDArray[np.float64]:
     """S_I[p, q] = mu_p mu_q T_I^{abce}, (N, k, k) (:func:`moment_coefficients`)."""
-    kernel = geometry.fused_kernel()
-    if kernel is not None:
-        pairs = geometry.pairs
-        return fourth_moment_systems(
-            pairs.indptr,
-            pairs.j,
-            geometry.cloud.points,
-            geometry.cloud.volumes,
-            geometry.h,
-            kernel,
-            np.array(index),
-        )
+    fused = geometry.fused_pairs()
+    if fused is not None:
+        return fourth_moment_systems(*fused, np.array(index))
     monomials = _quadratic_monomials(geometry)
     pairs = geometry.pairs
     base = geometry.vf / pairs.r**2
@@ -199,15 +190,10 @@ class FullMoment(Scheme):
             if mobility.is_constant
             else geometry.tensor_divergence(tensors)
         )
-        kernel = geometry.fused_kernel()
-        if kernel is not None:
+        fused = geometry.fused_pairs()
+        if fused is not None:
             w = full_moment_weights(
-                pairs.indptr,
-                pairs.j,
-                geometry.cloud.points,
-                geometry.cloud.volumes,
-                geometry.h,
-                kernel,
+                *fused,
                 np.array(index),
                 sol * mult,
                 extra,

@@ -84,8 +84,8 @@ def spherical_coefficients(
         k = int(np.argmax(~(np.isfinite(m) & (m > 0))))
         raise ValueError(f"m must be positive and finite; particle {k} has m = {m[k]}")
     pairs = geometry.pairs
-    kernel = geometry.fused_kernel()
-    if kernel is not None:
+    fused = geometry.fused_pairs()
+    if fused is not None:
         if mean not in ("harmonic", "arithmetic"):
             raise ValueError(f"mean must be 'harmonic' or 'arithmetic', got {mean!r}")
         if normalised_only:
@@ -93,12 +93,7 @@ def spherical_coefficients(
         else:
             moment, weights = 2.0 * m[:, None] * geometry.first_moment, geometry.gradient_weights
         return compiled.spherical_pairs(
-            pairs.indptr,
-            pairs.j,
-            geometry.cloud.points,
-            geometry.cloud.volumes,
-            geometry.h,
-            kernel,
+            *fused,
             m,
             mean == "harmonic",
             normalisation(geometry),

@@ -8,12 +8,28 @@ every function here).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
 from . import runtime
 from .inverses import _certified_inverse
 from .shapes import _monomials, _offset, _pair_length, _shape
+
+
+def _pair_arguments(
+    indptr: NDArray[np.int64],
+    j: NDArray[np.integer],
+    points: NDArray[np.float64],
+    volumes: NDArray[np.float64],
+    h: float,
+    kernel: tuple[int, float, float, NDArray[np.float64]],
+) -> tuple[Any, ...]:
+    """The leading arguments of every kernel here: the pairs, the points, the volumes, h and the
+    ``kernel`` tuple's code, sigma / h^d, -sigma / h^(d + 2) and lengths."""
+    code, sw, sf, lengths = kernel
+    return indptr, j, np.ascontiguousarray(points), volumes, float(h), code, sw, sf, lengths
 
 
 def pair_moments(
@@ -32,20 +48,12 @@ def pair_moments(
     are given (variable smoothing lengths; empty otherwise), at h_IJ = (h_I + h_J) / 2 with its
     row's offsets over h_I (see :meth:`anisph.core.sph.Geometry.fused_kernel`).
     """
-    code, _, sf, lengths = kernel
     n, d = points.shape
     gamma, first = np.zeros((n, d, d)), np.zeros((n, d))
     runtime.in_threads(
         _moments,
         n,
-        indptr,
-        j,
-        np.ascontiguousarray(points),
-        volumes,
-        float(h),
-        code,
-        sf,
-        lengths,
+        *_pair_arguments(indptr, j, points, volumes, h, kernel),
         gamma,
         first,
     )
@@ -71,21 +79,13 @@ def least_squares_inverse_rows(
     3D); only the gradient rows of the inverse enter the weights. A check ``ratio >= certify``
     therefore decides as the exact ratio would.
     """
-    code, sw, _, lengths = kernel
     n, d = points.shape
     k = d * (d + 3) // 2
     inv, ratio = np.empty((n, d, k)), np.empty(n)
     runtime.in_threads(
         _normal_inverse,
         n,
-        indptr,
-        j,
-        np.ascontiguousarray(points),
-        volumes,
-        float(h),
-        code,
-        sw,
-        lengths,
+        *_pair_arguments(indptr, j, points, volumes, h, kernel),
         k,
         float(certify),
         inv,
@@ -107,25 +107,15 @@ def gradient_weights(
     """Gradient weights w_IJ (P, d): "sph" V_J F_IJ C_I^{-T} x_IJ (``inverse`` C_I^{-1}, (N, d, d));
     "quadratic" V_J W_IJ / h (A_I^{-1} phi_IJ)[:d] (``inverse``: the first d rows of A_I^{-1}, (N,
     d, k), :func:`least_squares_inverse_rows`)."""
-    code, sw, sf, lengths = kernel
-    pts = np.ascontiguousarray(points)
     if method == "sph":
         rows = np.ascontiguousarray(np.swapaxes(inverse, 1, 2))
     else:
         rows = np.ascontiguousarray(inverse)
-    out = np.empty((len(j), pts.shape[1]))
+    out = np.empty((len(j), points.shape[1]))
     runtime.in_threads(
         _gradient_weights,
         len(indptr) - 1,
-        indptr,
-        j,
-        pts,
-        volumes,
-        float(h),
-        code,
-        sw,
-        sf,
-        lengths,
+        *_pair_arguments(indptr, j, points, volumes, h, kernel),
         method == "quadratic",
         rows,
         out,
@@ -151,19 +141,11 @@ def spherical_pairs(
 
     Empty ``moment`` and ``weights`` (shape (0, d)) drop the moment term.
     """
-    code, _, sf, lengths = kernel
     out = np.empty(len(j))
     runtime.in_threads(
         _spherical,
         len(indptr) - 1,
-        indptr,
-        j,
-        np.ascontiguousarray(points),
-        volumes,
-        float(h),
-        code,
-        sf,
-        lengths,
+        *_pair_arguments(indptr, j, points, volumes, h, kernel),
         m,
         harmonic,
         kappa,
@@ -186,21 +168,13 @@ def fourth_moment_systems(
     """S_I[p, q] = mu_p mu_q sum_J V_J F_IJ x^a x^b x^c x^e / r_IJ^2, (N, k, k), (a, b) = index[p],
     (c, e) = index[q], mu = 1 on and 2 off the diagonal: the full-moment scheme's systems
     (:func:`anisph.operators.full_moment.moment_coefficients`), with x and F per pair."""
-    code, _, sf, lengths = kernel
     n = points.shape[0]
     k = len(index)
     out = np.zeros((n, k, k))
     runtime.in_threads(
         _fourth_moments,
         n,
-        indptr,
-        j,
-        np.ascontiguousarray(points),
-        volumes,
-        float(h),
-        code,
-        sf,
-        lengths,
+        *_pair_arguments(indptr, j, points, volumes, h, kernel),
         np.ascontiguousarray(index, dtype=np.int64),
         out,
     )
@@ -222,19 +196,11 @@ def full_moment_weights(
     """w_IJ + c_I . g_IJ (P,): w_IJ = 2 V_J F_IJ / r_IJ^2 sum_p coefficients[I, p] x^a x^b,
     (a, b) = index[p], c_I = extra_I - sum_J w_IJ x_IJ, g the gradient weights (P, d); one pass
     per row, no per-pair temporaries."""
-    code, _, sf, lengths = kernel
     out = np.empty(len(j))
     runtime.in_threads(
         _full_moment,
         len(indptr) - 1,
-        indptr,
-        j,
-        np.ascontiguousarray(points),
-        volumes,
-        float(h),
-        code,
-        sf,
-        lengths,
+        *_pair_arguments(indptr, j, points, volumes, h, kernel),
         np.ascontiguousarray(index, dtype=np.int64),
         np.ascontiguousarray(coefficients),
         np.ascontiguousarray(extra),
@@ -246,7 +212,7 @@ def full_moment_weights(
 
 @runtime.jit_kernel
 def _fourth_moments(
-    lo, hi, indptr, j, pts, vol, h, code, sf, lengths, index, out
+    lo, hi, indptr, j, pts, vol, h, code, sw, sf, lengths, index, out
 ):  # pragma: no cover - compiled
     dim = pts.shape[1]
     k = index.shape[0]
@@ -272,7 +238,7 @@ def _fourth_moments(
 
 @runtime.jit_kernel
 def _full_moment(
-    lo, hi, indptr, j, pts, vol, h, code, sf, lengths, index, coef, extra, grad, out
+    lo, hi, indptr, j, pts, vol, h, code, sw, sf, lengths, index, coef, extra, grad, out
 ):  # pragma: no cover - compiled
     dim = pts.shape[1]
     k = index.shape[0]
@@ -298,7 +264,9 @@ def _full_moment(
 
 
 @runtime.jit_kernel
-def _moments(lo, hi, indptr, j, pts, vol, h, code, sf, lengths, gamma, first):  # pragma: no cover
+def _moments(
+    lo, hi, indptr, j, pts, vol, h, code, sw, sf, lengths, gamma, first
+):  # pragma: no cover - compiled
     dim = pts.shape[1]
     x = np.empty(dim)
     for i in range(lo, hi):
@@ -318,7 +286,7 @@ def _moments(lo, hi, indptr, j, pts, vol, h, code, sf, lengths, gamma, first):  
 
 @runtime.jit_kernel
 def _normal_inverse(
-    lo, hi, indptr, j, pts, vol, h, code, sw, lengths, k, certify, inv, ratio
+    lo, hi, indptr, j, pts, vol, h, code, sw, sf, lengths, k, certify, inv, ratio
 ):  # pragma: no cover - compiled
     dim = pts.shape[1]
     x = np.empty(dim)
@@ -379,7 +347,7 @@ def _gradient_weights(
 
 @runtime.jit_kernel
 def _spherical(
-    lo, hi, indptr, j, pts, vol, h, code, sf, lengths, m, harmonic, kappa, moment, w, out
+    lo, hi, indptr, j, pts, vol, h, code, sw, sf, lengths, m, harmonic, kappa, moment, w, out
 ):  # pragma: no cover - compiled
     dim = pts.shape[1]
     with_moment = len(moment) > 0
