@@ -373,10 +373,9 @@ def test_certified_inverse_decides_as_the_exact_ratio() -> None:
         points = jitter(lattice((15, 15)), 0.3, seed=4).points * [1.0, eps]
         cloud = anisph.ParticleCloud(points, spacing=1 / 14)
         geo = Geometry(cloud, eta=2.0)
-        pairs, kernel = geo.pairs, geo.fused_kernel()
-        args = (pairs.indptr, pairs.j, cloud.points, cloud.volumes, geo.h, kernel)
-        inv, ratio = least_squares_inverse_rows(*args, 1e-12)
-        exact_inv, exact = least_squares_inverse_rows(*args, np.inf)
+        fused = geo.fused_pairs()
+        inv, ratio = least_squares_inverse_rows(fused, 1e-12)
+        exact_inv, exact = least_squares_inverse_rows(fused, np.inf)
         np.testing.assert_array_equal(ratio >= 1e-12, exact >= 1e-12)
         assert (ratio <= exact + 1e-9 * np.abs(exact)).all()
         good = exact >= 1e-6

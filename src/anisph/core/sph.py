@@ -11,7 +11,6 @@ several schemes (and the flux reconstruction) share the pair search and the grad
 from __future__ import annotations
 
 from functools import cached_property
-from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -26,7 +25,12 @@ from .assembly import (
 )
 from .blocks import pair_blocks
 from .cloud import DEFAULT_ETA, ParticleCloud
-from .compiled.geometry import gradient_weights, least_squares_inverse_rows, pair_moments
+from .compiled.geometry import (
+    FusedPairs,
+    gradient_weights,
+    least_squares_inverse_rows,
+    pair_moments,
+)
 from .compiled.gradients import gradient_csr
 from .compiled.inverses import small_inverse
 from .compiled.shapes import kernel_code
@@ -255,21 +259,23 @@ class Geometry:
         lengths = np.zeros(0) if self.h_particles is None else self.h_particles
         return code, sigma / self.h**d, -sigma / self.h ** (d + 2), lengths
 
-    def fused_pairs(self, pairs: Pairs | None = None) -> tuple[Any, ...] | None:
-        """(indptr, j, points, volumes, h, :meth:`fused_kernel`) of ``pairs`` (default
-        :attr:`pairs`): the leading arguments of every compiled pair kernel
-        (:mod:`anisph.core.compiled.geometry`), or None where :meth:`fused_kernel` is."""
+    def fused_pairs(self, pairs: Pairs | None = None) -> FusedPairs | None:
+        """``pairs`` (default :attr:`pairs`), the points, volumes, h and :meth:`fused_kernel` as
+        every compiled pair kernel takes them (:mod:`anisph.core.compiled.geometry`), or None
+        where :meth:`fused_kernel` is."""
         kernel = self.fused_kernel()
         if kernel is None:
             return None
         pairs = self.pairs if pairs is None else pairs
-        return pairs.indptr, pairs.j, self.cloud.points, self.cloud.volumes, self.h, kernel
+        return FusedPairs(
+            pairs.indptr, pairs.j, self.cloud.points, self.cloud.volumes, self.h, kernel
+        )
 
     @cached_property
     def _moments(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         fused = self.fused_pairs()
         assert fused is not None
-        return pair_moments(*fused)
+        return pair_moments(fused)
 
     @cached_property
     def pairs(self) -> Pairs:
@@ -439,7 +445,7 @@ class Geometry:
         """V_J g~_IJ, (P, d): <grad p>_I = sum_J V_J (p_J - p_I) g~_IJ, exact for linear p."""
         fused = self.fused_pairs()
         if fused is not None:
-            return gradient_weights(*fused, "sph", self.correction_inverse)
+            return gradient_weights(fused, "sph", self.correction_inverse)
         return self._corrected_x(self.vf)
 
     def _least_squares_fit(self, pairs: Pairs) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -450,7 +456,7 @@ class Geometry:
         if fused is not None:
             # Variable lengths grow below RCOND_FIT: the ratio must decide there as the exact one.
             certify = RCOND_FIT if self._h_particles is not None else RCOND_MIN_LSQ
-            return least_squares_inverse_rows(*fused, certify)
+            return least_squares_inverse_rows(fused, certify)
         omega, phi, _ = self._fit_terms(pairs)
         normal = normal_matrices(pairs.i, omega, phi, self.n)
         rcond = spread(normal)
@@ -505,7 +511,7 @@ class Geometry:
             )
         fused = self.fused_pairs()
         if fused is not None:
-            return gradient_weights(*fused, "quadratic", inv)
+            return gradient_weights(fused, "quadratic", inv)
         omega, phi, h_rows = self._fit_terms(pairs)
         rows = [[np.ascontiguousarray(inv[:, a, m]) for m in range(k)] for a in range(d)]
         out = np.empty((d, len(pairs)))

@@ -62,7 +62,7 @@ def _systems(geometry: Geometry, index: list[tuple[int, int]]) -> NDArray[np.flo
     """S_I[p, q] = mu_p mu_q T_I^{abce}, (N, k, k) (:func:`moment_coefficients`)."""
     fused = geometry.fused_pairs()
     if fused is not None:
-        return fourth_moment_systems(*fused, np.array(index))
+        return fourth_moment_systems(fused, np.array(index))
     monomials = _quadratic_monomials(geometry)
     pairs = geometry.pairs
     base = geometry.vf / pairs.r**2
@@ -193,7 +193,7 @@ class FullMoment(Scheme):
         fused = geometry.fused_pairs()
         if fused is not None:
             w = full_moment_weights(
-                *fused,
+                fused,
                 np.array(index),
                 sol * mult,
                 extra,

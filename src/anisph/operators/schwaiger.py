@@ -93,7 +93,7 @@ def spherical_coefficients(
         else:
             moment, weights = 2.0 * m[:, None] * geometry.first_moment, geometry.gradient_weights
         return compiled.spherical_pairs(
-            *fused,
+            fused,
             m,
             mean == "harmonic",
             normalisation(geometry),

@@ -8,7 +8,7 @@ every function here).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -18,27 +18,36 @@ from .inverses import _certified_inverse
 from .shapes import _monomials, _offset, _pair_length, _shape
 
 
-def _pair_arguments(
-    indptr: NDArray[np.int64],
-    j: NDArray[np.integer],
-    points: NDArray[np.float64],
-    volumes: NDArray[np.float64],
-    h: float,
-    kernel: tuple[int, float, float, NDArray[np.float64]],
-) -> tuple[Any, ...]:
-    """The leading arguments of every kernel here: the pairs, the points, the volumes, h and the
-    ``kernel`` tuple's code, sigma / h^d, -sigma / h^(d + 2) and lengths."""
-    code, sw, sf, lengths = kernel
-    return indptr, j, np.ascontiguousarray(points), volumes, float(h), code, sw, sf, lengths
+class FusedPairs(NamedTuple):
+    """What every function here takes first: the pairs (CSR ``indptr``, ``j``), the points, the
+    volumes, h and the kernel tuple (code of :data:`~anisph.core.compiled.shapes.KERNEL_CODES`,
+    sigma / h^d, -sigma / h^(d + 2), lengths), as
+    :meth:`anisph.core.sph.Geometry.fused_pairs` gives them."""
+
+    indptr: NDArray[np.int64]
+    j: NDArray[np.integer]
+    points: NDArray[np.float64]
+    volumes: NDArray[np.float64]
+    h: float
+    kernel: tuple[int, float, float, NDArray[np.float64]]
+
+    @property
+    def n(self) -> int:
+        return len(self.indptr) - 1
+
+    @property
+    def dim(self) -> int:
+        return int(self.points.shape[1])
+
+    def arguments(self) -> tuple[Any, ...]:
+        """The leading arguments of every compiled kernel here."""
+        code, sw, sf, lengths = self.kernel
+        points = np.ascontiguousarray(self.points)
+        return self.indptr, self.j, points, self.volumes, float(self.h), code, sw, sf, lengths
 
 
 def pair_moments(
-    indptr: NDArray[np.int64],
-    j: NDArray[np.integer],
-    points: NDArray[np.float64],
-    volumes: NDArray[np.float64],
-    h: float,
-    kernel: tuple[int, float, float, NDArray[np.float64]],
+    fused: FusedPairs,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Gamma_I = sum_J V_J F_IJ x_IJ (x) x_IJ (N, d, d) and N_I = sum_J V_J F_IJ x_IJ (N, d), x and
     F evaluated per pair.
@@ -48,12 +57,12 @@ def pair_moments(
     are given (variable smoothing lengths; empty otherwise), at h_IJ = (h_I + h_J) / 2 with its
     row's offsets over h_I (see :meth:`anisph.core.sph.Geometry.fused_kernel`).
     """
-    n, d = points.shape
+    n, d = fused.n, fused.dim
     gamma, first = np.zeros((n, d, d)), np.zeros((n, d))
     runtime.in_threads(
         _moments,
         n,
-        *_pair_arguments(indptr, j, points, volumes, h, kernel),
+        *fused.arguments(),
         gamma,
         first,
     )
@@ -61,12 +70,7 @@ def pair_moments(
 
 
 def least_squares_inverse_rows(
-    indptr: NDArray[np.int64],
-    j: NDArray[np.integer],
-    points: NDArray[np.float64],
-    volumes: NDArray[np.float64],
-    h: float,
-    kernel: tuple[int, float, float, NDArray[np.float64]],
+    fused: FusedPairs,
     certify: float,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The first d rows of A_I^{-1} (N, d, k) and lambda_min / lambda_max of A_I (N,), A_I = sum_J
@@ -79,13 +83,13 @@ def least_squares_inverse_rows(
     3D); only the gradient rows of the inverse enter the weights. A check ``ratio >= certify``
     therefore decides as the exact ratio would.
     """
-    n, d = points.shape
+    n, d = fused.n, fused.dim
     k = d * (d + 3) // 2
     inv, ratio = np.empty((n, d, k)), np.empty(n)
     runtime.in_threads(
         _normal_inverse,
         n,
-        *_pair_arguments(indptr, j, points, volumes, h, kernel),
+        *fused.arguments(),
         k,
         float(certify),
         inv,
@@ -95,12 +99,7 @@ def least_squares_inverse_rows(
 
 
 def gradient_weights(
-    indptr: NDArray[np.int64],
-    j: NDArray[np.integer],
-    points: NDArray[np.float64],
-    volumes: NDArray[np.float64],
-    h: float,
-    kernel: tuple[int, float, float, NDArray[np.float64]],
+    fused: FusedPairs,
     method: str,
     inverse: NDArray[np.float64],
 ) -> NDArray[np.float64]:
@@ -111,11 +110,11 @@ def gradient_weights(
         rows = np.ascontiguousarray(np.swapaxes(inverse, 1, 2))
     else:
         rows = np.ascontiguousarray(inverse)
-    out = np.empty((len(j), points.shape[1]))
+    out = np.empty((len(fused.j), fused.dim))
     runtime.in_threads(
         _gradient_weights,
-        len(indptr) - 1,
-        *_pair_arguments(indptr, j, points, volumes, h, kernel),
+        fused.n,
+        *fused.arguments(),
         method == "quadratic",
         rows,
         out,
@@ -124,12 +123,7 @@ def gradient_weights(
 
 
 def spherical_pairs(
-    indptr: NDArray[np.int64],
-    j: NDArray[np.integer],
-    points: NDArray[np.float64],
-    volumes: NDArray[np.float64],
-    h: float,
-    kernel: tuple[int, float, float, NDArray[np.float64]],
+    fused: FusedPairs,
     m: NDArray[np.float64],
     harmonic: bool,
     kappa: NDArray[np.float64],
@@ -141,11 +135,11 @@ def spherical_pairs(
 
     Empty ``moment`` and ``weights`` (shape (0, d)) drop the moment term.
     """
-    out = np.empty(len(j))
+    out = np.empty(len(fused.j))
     runtime.in_threads(
         _spherical,
-        len(indptr) - 1,
-        *_pair_arguments(indptr, j, points, volumes, h, kernel),
+        fused.n,
+        *fused.arguments(),
         m,
         harmonic,
         kappa,
@@ -157,24 +151,19 @@ def spherical_pairs(
 
 
 def fourth_moment_systems(
-    indptr: NDArray[np.int64],
-    j: NDArray[np.integer],
-    points: NDArray[np.float64],
-    volumes: NDArray[np.float64],
-    h: float,
-    kernel: tuple[int, float, float, NDArray[np.float64]],
+    fused: FusedPairs,
     index: NDArray[np.int64],
 ) -> NDArray[np.float64]:
     """S_I[p, q] = mu_p mu_q sum_J V_J F_IJ x^a x^b x^c x^e / r_IJ^2, (N, k, k), (a, b) = index[p],
     (c, e) = index[q], mu = 1 on and 2 off the diagonal: the full-moment scheme's systems
     (:func:`anisph.operators.full_moment.moment_coefficients`), with x and F per pair."""
-    n = points.shape[0]
+    n = fused.n
     k = len(index)
     out = np.zeros((n, k, k))
     runtime.in_threads(
         _fourth_moments,
         n,
-        *_pair_arguments(indptr, j, points, volumes, h, kernel),
+        *fused.arguments(),
         np.ascontiguousarray(index, dtype=np.int64),
         out,
     )
@@ -182,12 +171,7 @@ def fourth_moment_systems(
 
 
 def full_moment_weights(
-    indptr: NDArray[np.int64],
-    j: NDArray[np.integer],
-    points: NDArray[np.float64],
-    volumes: NDArray[np.float64],
-    h: float,
-    kernel: tuple[int, float, float, NDArray[np.float64]],
+    fused: FusedPairs,
     index: NDArray[np.int64],
     coefficients: NDArray[np.float64],
     extra: NDArray[np.float64],
@@ -196,11 +180,11 @@ def full_moment_weights(
     """w_IJ + c_I . g_IJ (P,): w_IJ = 2 V_J F_IJ / r_IJ^2 sum_p coefficients[I, p] x^a x^b,
     (a, b) = index[p], c_I = extra_I - sum_J w_IJ x_IJ, g the gradient weights (P, d); one pass
     per row, no per-pair temporaries."""
-    out = np.empty(len(j))
+    out = np.empty(len(fused.j))
     runtime.in_threads(
         _full_moment,
-        len(indptr) - 1,
-        *_pair_arguments(indptr, j, points, volumes, h, kernel),
+        fused.n,
+        *fused.arguments(),
         np.ascontiguousarray(index, dtype=np.int64),
         np.ascontiguousarray(coefficients),
         np.ascontiguousarray(extra),
