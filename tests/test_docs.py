@@ -17,10 +17,11 @@ def _labels() -> set[str]:
 
 def test_the_theory_chapter_has_every_section_of_the_specification():
     # §1-10 are the specification's; §11 (reservoir grids), §12 (voronoi), §13 (field models),
-    # §14 (ntpfa) and §15 (domains, clipped cells, variable smoothing) the package's own.
+    # §14 (ntpfa) and §15 (domains, clipped cells, variable smoothing) the package's own, and
+    # §5.6 (the high-order scheme).
     assert _labels() == (
         {str(k) for k in range(1, 16)}
-        | {f"5.{k}" for k in range(1, 6)}
+        | {f"5.{k}" for k in range(1, 7)}
         | {f"12.{k}" for k in range(1, 6)}
         | {f"14.{k}" for k in range(1, 4)}
         | {f"15.{k}" for k in range(1, 4)}

@@ -124,7 +124,7 @@ def test_solve_with_the_default_scheme_reports_the_one_that_ran(tmp_path, capsys
     summary = json.loads(capsys.readouterr().out)
     cloud = anisph.jitter(anisph.lattice((17, 17)), 0.1, seed=0)
     library = anisph.solve(get_case("seed", tensor="N").problem(cloud))
-    assert summary["scheme"]["scheme"] == library.info["scheme"] == "full-moment"
+    assert summary["scheme"]["scheme"] == library.info["scheme"] == "high-order"
     assert summary["scheme"]["auto"] == library.info["auto"]
     assert summary["scheme"]["flux_method"] == library.info["flux_method"]
     assert summary["errors"]["e_p"] == pytest.approx(anisph.errors(library)["e_p"], rel=1e-9)

@@ -261,15 +261,19 @@ def test_gradient_matrix_identical(cloud, numpy_path) -> None:
     np.testing.assert_allclose(fast.data, ref.data, rtol=0, atol=1e-13 * np.abs(ref.data).max())
 
 
-def test_solve_same_answer_on_both_paths(numpy_path) -> None:
+@pytest.mark.parametrize(("scheme", "flux_tol"), [("auto", 1e-9), ("full-moment", 1e-11)])
+def test_solve_same_answer_on_both_paths(scheme, flux_tol, numpy_path) -> None:
+    # The default's degree-4 fit (condition number about 1e5) is inverted by Cholesky on the
+    # compiled path and by LU on the numpy one: its fluxes agree to 1e-9 of their size.
     cloud = jitter(lattice((21, 21)), amplitude=0.3, seed=4)
     problem = anisph.cases.get_case("seed", tensor="N").problem(cloud)
-    fast = anisph.solve(problem, solver="direct")
+    fast = anisph.solve(problem, scheme=scheme, solver="direct")
     with numpy_path:
-        ref = anisph.solve(problem, solver="direct")
+        ref = anisph.solve(problem, scheme=scheme, solver="direct")
     assert fast.info["compiled"] is True and ref.info["compiled"] is False
     np.testing.assert_allclose(fast.pressure, ref.pressure, rtol=0, atol=1e-11)
-    np.testing.assert_allclose(fast.flux, ref.flux, rtol=0, atol=1e-10)
+    size = np.abs(ref.flux).max()
+    np.testing.assert_allclose(fast.flux, ref.flux, rtol=0, atol=flux_tol * size)
 
 
 @pytest.mark.parametrize("cloud", CLOUDS, ids=IDS)

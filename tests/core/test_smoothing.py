@@ -157,10 +157,13 @@ def test_auto_solves_a_mildly_graded_cloud_at_each_schemes_eta(eta):
     problem = anisph.cases.get_case("seed").problem(cloud)
     if eta is None:
         with pytest.raises(ValueError, match="degenerate|singular"):
-            anisph.solve(problem, smoothing="uniform")
-    solution = anisph.solve(problem, eta=eta)
-    assert solution.info["scheme"] == "full-moment"
+            anisph.solve(problem, scheme="full-moment", smoothing="uniform")
+    solution = anisph.solve(problem, scheme="full-moment", eta=eta)
     assert anisph.errors(solution)["e_p"] < 5e-3
+    # The default (high-order, eta 1.7) solves it too, far more accurately.
+    default = anisph.solve(problem)
+    assert default.info["scheme"] == "high-order"
+    assert anisph.errors(default)["e_p"] < 1e-4
 
 
 SPE9_LAYERS = (20, 15, 26, 15, 16, 14, 8, 8, 18, 12, 19, 18, 20, 50, 100)

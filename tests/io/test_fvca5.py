@@ -169,11 +169,22 @@ def test_fvca5_clouds_converge_on_test_1_1():
         h, e_p = [], []
         for name in ("mesh1_1", "mesh1_2", "mesh1_3"):
             cloud = read_fvca5(name, boundary_volumes=volumes)
-            solution = anisph.solve(case.problem(cloud), gradient="sph")
+            solution = anisph.solve(case.problem(cloud), scheme="lukyanov-vuik", gradient="sph")
             h.append(cloud.spacing)
             e_p.append(anisph.errors(solution)["e_p"])
         rate = np.polyfit(np.log(h), np.log(e_p), 1)[0]
         assert rate >= floor, (volumes, rate, e_p)
+
+
+def test_the_default_is_exact_for_test_1_1_on_the_triangle_meshes_clouds():
+    """Test 1.1's pressure 16 x (1 - x) y (1 - y) is a polynomial of degree 4: the default scheme
+    on these unstructured clouds (high-order, the degree-4 fit) reproduces it to rounding."""
+    case = get_case("fvca5-1.1")
+    for name in ("mesh1_1", "mesh1_2", "mesh1_3"):
+        solution = anisph.solve(case.problem(read_fvca5(name)))
+        assert solution.info["scheme"] == "high-order"
+        errors = anisph.errors(solution)
+        assert errors["e_p"] < 1e-10 and errors["e_u"] < 1e-9, (name, errors)
 
 
 TRUNCATED = SMALL.split(" edges of the boundary")[0] + " edges of the boundary\n  5\n  1 2\n"

@@ -15,6 +15,7 @@ here in 2D and 3D at eta = 1.3 (2D also at eta = 2.0). theory §5 and §9, excep
     full-moment     exact    2nd-order consistent (*)      no      odd moments O(h) on a map; noise
     two-step        exact    1st-order consistent          no      <grad p> of a quadratic; noise
     mfdm            exact    exact                         exact   moment constraints of the LP
+    high-order      exact    exact                         exact   least-squares fit of degree q
 
 ("noise": kernel-sum schemes are not consistent on randomly perturbed clouds, theory §9.) (*) theory
 §5.4 calls full-moment "exact for quadratic p on smoothly mapped clouds"; on a mapped cloud the odd
@@ -58,6 +59,8 @@ VARIANTS: dict[str, tuple[str, dict]] = {
     "full-moment": ("full-moment", {}),
     "two-step": ("two-step", {}),
     "mfdm": ("mfdm", {}),
+    "high-order": ("high-order", {}),
+    "high-order-2": ("high-order", {"degree": 2}),
 }
 
 REACH = {"lukyanov-vuik": 2, "two-step": 2, "mfdm": 0}
@@ -103,6 +106,8 @@ QUADRATIC = {
     "full-moment": (EXACT, MAPPED_SECOND_ORDER, NOISE),
     "two-step": (EXACT, MAPPED_FIRST_ORDER, NOISE),
     "mfdm": (EXACT, EXACT, EXACT),
+    "high-order": (EXACT, EXACT, EXACT),
+    "high-order-2": (EXACT, EXACT, EXACT),
 }
 """Quadratic exactness with a constant full tensor: (lattice, smooth_map, jitter), see the module
 docstring."""

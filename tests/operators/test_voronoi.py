@@ -177,9 +177,11 @@ def test_bad_samples_are_refused(samples):
 
 def test_auto_chooses_from_the_medium():
     cloud = lattice((9, 9))
-    assert choose(cloud, K)[0] == "full-moment"
+    assert choose(cloud, K)[0] == "high-order"
+    assert choose(lattice((5, 5, 5)), np.eye(3))[0] == "full-moment"
+    assert choose(lattice((9,)), 2.0)[0] == "high-order"
     assert choose(cloud, get_case("fvca5-3").mobility)[0] == "voronoi"
-    assert choose(cloud, get_case("smooth-heterogeneous").mobility)[0] == "full-moment"
+    assert choose(cloud, get_case("smooth-heterogeneous").mobility)[0] == "high-order"
     assert choose(cloud, 1.0 + 1e5 * (cloud.points[:, 1] > 0.5))[0] == "voronoi"
     layered = np.where((cloud.points[:, 0] > 0.5)[:, None, None], np.diag([1e3, 1.0]), np.eye(2))
     assert choose(cloud, layered)[0] == "voronoi"
@@ -216,8 +218,8 @@ def test_solve_with_every_default_resolves_auto_and_its_flux():
     assert solution.info["flux_method"] == "pairs"
     smooth = get_case("smooth-heterogeneous")
     solution = anisph.solve(smooth.problem(level_cloud(smooth, 16)))
-    assert solution.info["scheme"] == "full-moment"
-    assert solution.info["flux_method"] == "quadratic"
+    assert solution.info["scheme"] == "high-order"
+    assert solution.info["flux_method"] == "pairs"
 
 
 def test_the_symmetric_reduction_solves_with_cg_and_matches_direct(spe10_file):

@@ -69,9 +69,11 @@ def test_scaled_solve_equals_the_hand_transformed_problem():
     )
     a = anisph.solve(scaled, solver="direct")
     b = anisph.solve(by_hand, solver="direct")
-    assert np.allclose(a.pressure, b.pressure, rtol=0, atol=1e-12)
+    # The points r / S differ from the unit lattice's by rounding, which the default scheme's
+    # degree-4 fit amplifies by its condition number (about 1e5): agreement to 1e-11, not 1e-16.
+    assert np.allclose(a.pressure, b.pressure, rtol=0, atol=1e-11)
     # u = S u'.
-    assert np.allclose(a.flux, b.flux * SCALE, rtol=1e-12, atol=1e-14)
+    assert np.allclose(a.flux, b.flux * SCALE, rtol=1e-11, atol=1e-14)
     assert a.info["scale"] == SCALE.tolist()
     F = a.flux_operator
     assert np.allclose((F @ a.pressure).reshape(-1, 2), a.flux, atol=1e-12)

@@ -30,10 +30,11 @@ def test_defaults_are_those_of_solve():
     # eta likewise: each scheme's own (full-moment's smaller support, the others' 2).
     assert disc.eta_in_effect is None
     assert Discretisation(scheme="full-moment").eta_in_effect == 1.3
+    assert Discretisation(scheme="high-order").eta_in_effect == 1.7
     assert Discretisation(scheme="lukyanov-vuik").eta_in_effect == 2.0
     assert Discretisation(scheme="full-moment", eta=1.7).eta_in_effect == 1.7
     solved = anisph.solve(PROBLEM)
-    assert (solved.info["scheme"], solved.info["eta"]) == ("full-moment", 1.3)
+    assert (solved.info["scheme"], solved.info["eta"]) == ("high-order", 1.7)
     assert Discretisation(scheme="lukyanov-vuik").flux_method == "quadratic"
     assert Discretisation(scheme="lukyanov-vuik").rows == "quadratic"
     assert Discretisation(scheme="voronoi").flux_method == "pairs"

@@ -18,6 +18,8 @@ assembly, SPH sums.
     :class:`TensorField` (SPD-validated), spherical/deviatoric split, pair means
 :mod:`~anisph.core.sph`
     :class:`Geometry`: kernel sums, moments, corrected SPH and least-squares gradients
+:mod:`~anisph.core.fits`
+    least-squares polynomial fits of any degree on the pairs (the high-order scheme's rows)
 :mod:`~anisph.core.compiled`
     the numba kernels of the hot paths (the numpy code beside each caller is the reference)
 :mod:`~anisph.core.blocks`, :mod:`~anisph.core.progress`, :mod:`~anisph.core.exceptions`

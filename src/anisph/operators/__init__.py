@@ -14,6 +14,8 @@ approximate div(M grad p); rows of boundary particles are replaced by the proble
     spherical Schwaiger part + deviatoric two-step part (§5.3)
 :mod:`~anisph.operators.full_moment`
     fourth-moment tensor correction + (div M) . grad p (§5.4)
+:mod:`~anisph.operators.high_order`
+    the kernel-weighted least-squares fit of degree q (4): high order on smooth media (§5.6)
 :mod:`~anisph.operators.two_step`
     D blockdiag(M) G alone, and the two-step product assembled or applied (§5.3)
 :mod:`~anisph.operators.mfdm`
@@ -48,6 +50,7 @@ _MODULES = {
     "schwaiger": "schwaiger",
     "lukyanov-vuik": "lukyanov_vuik",
     "full-moment": "full_moment",
+    "high-order": "high_order",
     "two-step": "two_step",
     "mfdm": "mfdm",
     "voronoi": "voronoi",

@@ -1,9 +1,13 @@
 """The default scheme: chosen from the medium and the cloud (theory §12.4).
 
-- ``full-moment`` where M is smooth (no neighbouring particles whose tr M differ by more than
-  :data:`JUMP_RATIO`): second order in p and u for any tensor field, not monotone; except where
-  M is a multiple of one tensor more anisotropic than :data:`STRONG` (FVCA5 test 3, the wells
-  case): there ``voronoi``, monotone and second order in p;
+- ``high-order`` where M is smooth (no neighbouring particles whose tr M differ by more than
+  :data:`JUMP_RATIO`) in 1D and 2D: the degree-4 least-squares fit, fourth order in p and u
+  for any smooth tensor field, not monotone; ``full-moment`` there in 3D (second order): the
+  degree-4 fit's 34 unknowns need some 120 neighbours per particle, 8x full-moment's assembly
+  time per particle, and at 1e6 particles a matrix of 1.2e8 entries (:data:`HIGH_ORDER_DIMS`);
+  except, in every dimension, where M is a multiple of one tensor
+  more anisotropic than :data:`STRONG` (FVCA5 test 3, the wells case): there ``voronoi``,
+  monotone and second order in p;
 - ``voronoi`` where M jumps and voronoi is consistent for it: M a scalar multiple of its mean
   tensor (isotropic media of any contrast) or diagonal in the axes (reservoir grids; on lattices
   it is TPFA), in 2D or 3D on a box or the cloud's own domain; conservative and monotone at any
@@ -57,6 +61,10 @@ test 3 at 1e-3)."""
 
 JUMP_RATIO = 2.0
 """Neighbouring particles whose tr M differ by more than this factor see a jump."""
+
+HIGH_ORDER_DIMS = (1, 2)
+"""The dimensions where a smooth medium takes ``high-order`` (elsewhere ``full-moment``): its
+time to accuracy and its cost at 1e6 particles are in benchmarks/README.md (issue 28)."""
 
 
 @dataclass(frozen=True)
@@ -178,7 +186,14 @@ def decide(medium: Medium) -> tuple[str, str]:
                 "M is a strongly anisotropic multiple of one tensor: voronoi is monotone and "
                 "second order in p there (the kernel schemes overshoot)"
             )
-        return "full-moment", "M is smooth: full-moment is second order in p and u"
+        if medium.dim in HIGH_ORDER_DIMS:
+            return "high-order", (
+                "M is smooth: high-order's degree-4 least-squares fit is fourth order in p and u"
+            )
+        return "full-moment", (
+            "M is smooth: full-moment is second order in p and u (high-order's degree-4 fit costs "
+            "too much per particle in 3D; it is available by name)"
+        )
     if box and defect <= ISOTROPY_TOL:
         return "voronoi", "M jumps and is a multiple of its mean tensor: voronoi is consistent"
     if box and medium.coupling <= DIAGONAL_TOL:

@@ -126,7 +126,8 @@ class Assembly:
     volumes : (N,) the scheme's own volumes V~_I (its cells), or None: the cloud's
     boundary_rhs : (N,) the data terms of rows with boundary points, (L_h p)_I = (row . p) +
         boundary_rhs_I, or None
-    pair_flux : (N d, N) the scheme's own particle-flux operator (``own_pair_flux``), or None
+    pair_flux : (N d, N) the scheme's own particle-flux operator (``own_pair_flux``): a CSR
+        matrix or a :class:`scipy.sparse.linalg.LinearOperator` with ``tocsr()``; or None
     boundary_area : (N,) the area of each boundary particle's cell on the box, or None
     smooth : (N,) where the quadratic fit -M <grad p> replaces the scheme's own particle flux,
         or None (nowhere)
@@ -138,7 +139,7 @@ class Assembly:
     diagnostics: dict[str, Any] = field(default_factory=dict)
     volumes: NDArray[np.float64] | None = None
     boundary_rhs: NDArray[np.float64] | None = None
-    pair_flux: sp.csr_matrix | None = None
+    pair_flux: sp.csr_matrix | Any | None = None
     boundary_area: NDArray[np.float64] | None = None
     smooth: NDArray[np.bool_] | None = None
     nonlinear: NonlinearForm | None = None

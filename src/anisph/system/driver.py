@@ -447,7 +447,11 @@ def solve(
         flux=u,
         matrix=matrix,
         rhs=b,
-        flux_operator=F if flux == "pairs" else (lambda: flux_operator(geometry, mobility, flux)),
+        flux_operator=(
+            (F.tocsr if isinstance(F, spla.LinearOperator) else F)
+            if flux == "pairs"
+            else (lambda: flux_operator(geometry, mobility, flux))
+        ),
         info=info,
         outflow=outflow,
         volumes=volumes,
