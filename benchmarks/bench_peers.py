@@ -6,9 +6,9 @@ Problems: the seed problem ``get_case("seed", tensor="N")`` on the unit square (
 of the case. Clouds: ``anisph.jitter(anisph.lattice((n+1,) * d), 0.3, seed=0)`` (boundary
 particles stay on the boundary).
 
-- anisph: ``anisph.solve(case.problem(cloud))`` at every default; error e_p of
-  :func:`anisph.errors` (sqrt(sum (p_h - p)^2 / sum p^2) over the particles); time of
-  ``case.problem`` + ``anisph.solve``.
+- anisph: ``anisph.solve(case.problem(cloud))`` at every default (``--scheme`` names one);
+  error e_p of :func:`anisph.errors` (sqrt(sum (p_h - p)^2 / sum p^2) over the particles); time
+  of ``case.problem`` + ``anisph.solve``.
 - P1 / P2 (scikit-fem): the Delaunay triangulation (tetrahedra in 3D) of the cloud's points
   (``scipy.spatial.Delaunay``; in 3D the flat tetrahedra Qhull leaves on the cube's coplanar face
   points are dropped), a(u, v) = int M grad u . grad v, l(v) = int g v with g at the quadrature
@@ -18,17 +18,19 @@ particles stay on the boundary).
   assembly + solve.
 
 Times are medians of ``--repeats`` runs in this process, the three methods interleaved.
-Time-to-accuracy: for each method a least-squares line log t = a + b log e through its sizes
-gives the time it needs to reach the finest anisph error e* (an extrapolation where e* lies
-outside the method's errors); the ratios are anisph's time over P1's and over P2's.
+Time-to-accuracy: for each method the log-log line through the two sizes that bracket an error
+e* gives the time it needs to reach it (an extrapolation from the two nearest sizes where e* lies
+outside the method's errors), for two e*: the finest anisph error and ``--target`` (1e-5, issue
+28's); the ratios are anisph's time over P1's and over P2's.
 
 scikit-fem is an optional extra (``pip install '.[bench]'``): without it the peers are skipped,
 saying so, and anisph's rows are still printed. Writes ``benchmarks/results/peers.json``.
 Usage::
 
-    python -m benchmarks peers                 # 2D n = 50, 100, 200, 400; 3D n = 10, 16, 24
+    python -m benchmarks peers                 # 2D n = 16, 25, 50, ..., 400; 3D n = 10, 16, 24
     python -m benchmarks peers --large         # adds 2D n = 1000
     python -m benchmarks peers --sizes-2d 50 100 --sizes-3d 10 --repeats 1
+    python -m benchmarks peers --scheme high-order --sizes-2d --sizes-3d 8 12 16 24
 """
 
 from __future__ import annotations
@@ -58,12 +60,14 @@ except ImportError:
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_OUTPUT = ROOT / "benchmarks" / "results" / "peers.json"
-SIZES_2D = [50, 100, 200, 400]
+SIZES_2D = [16, 25, 50, 100, 200, 400]
 LARGE_2D = [1000]
 SIZES_3D = [10, 16, 24]
 CASES = {2: ("seed", {"tensor": "N"}), 3: ("seed-3d", {"tensor": "N"})}
 JITTER = 0.3
 RTOL = 1e-10
+TARGET = 1e-5
+"""The error whose time-to-accuracy the issue compares (e_p <= 1e-5)."""
 MISSING = "scikit-fem is not installed (pip install '.[bench]'): the peers are skipped"
 
 
@@ -77,10 +81,10 @@ def nodal_error(u: NDArray, p: NDArray) -> float:
     return float(np.sqrt(np.sum((u - p) ** 2) / np.sum(p**2)))
 
 
-def run_anisph(case: Any, cloud: anisph.ParticleCloud) -> dict[str, Any]:
+def run_anisph(case: Any, cloud: anisph.ParticleCloud, scheme: str = "auto") -> dict[str, Any]:
     gc.collect()
     t0 = time.perf_counter()
-    solution = anisph.solve(case.problem(cloud))
+    solution = anisph.solve(case.problem(cloud), scheme=scheme)
     elapsed = time.perf_counter() - t0
     info = solution.info
     return {
@@ -160,12 +164,12 @@ def run_fem(case: Any, cloud: anisph.ParticleCloud, order: int) -> dict[str, Any
     }
 
 
-def run_size(dim: int, n: int, repeats: int, peers: bool) -> dict[str, Any]:
+def run_size(dim: int, n: int, repeats: int, peers: bool, scheme: str = "auto") -> dict[str, Any]:
     """One size: every method ``repeats`` times, interleaved; medians of the times."""
     name, options = CASES[dim]
     case = get_case(name, **options)
     cloud = cloud_of(dim, n)
-    methods = {"anisph": lambda: run_anisph(case, cloud)}
+    methods = {"anisph": lambda: run_anisph(case, cloud, scheme)}
     if peers:
         methods["P1"] = lambda: run_fem(case, cloud, 1)
         methods["P2"] = lambda: run_fem(case, cloud, 2)
@@ -181,18 +185,23 @@ def run_size(dim: int, n: int, repeats: int, peers: bool) -> dict[str, Any]:
 
 
 def time_to_accuracy(rows: list[dict[str, Any]], method: str, target: float) -> float | None:
-    """exp(a + b log target) of the least-squares line log t = a + b log e through the rows."""
-    data = [(r[method]["error"], r[method]["time"]) for r in rows if method in r]
+    """The time at error ``target`` on the log-log line through the two sizes that bracket it,
+    or, outside the method's errors, through the two nearest it (small sizes are dominated by
+    fixed costs, so one line through every size would bend the answer)."""
+    data = sorted((r[method]["error"], r[method]["time"]) for r in rows if method in r)
     if len(data) < 2:
         return None
     log_e, log_t = np.log(np.array(data)).T
-    slope, intercept = np.polyfit(log_e, log_t, 1)
-    return float(math.exp(intercept + slope * math.log(target)))
+    k = int(np.clip(np.searchsorted(log_e, math.log(target)), 1, len(data) - 1))
+    slope = (log_t[k] - log_t[k - 1]) / (log_e[k] - log_e[k - 1])
+    return float(math.exp(log_t[k - 1] + slope * (math.log(target) - log_e[k - 1])))
 
 
-def summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """The time each method needs for the finest anisph error of ``rows`` and the ratios."""
-    target = min(r["anisph"]["error"] for r in rows)
+def summary(rows: list[dict[str, Any]], target: float | None = None) -> dict[str, Any]:
+    """The time each method needs for ``target`` (by default the finest anisph error of
+    ``rows``) and the ratios."""
+    if target is None:
+        target = min(r["anisph"]["error"] for r in rows)
     times = {m: time_to_accuracy(rows, m, target) for m in ("anisph", "P1", "P2")}
     # A target outside a method's errors is reached by extrapolating its fit.
     extrapolated = {
@@ -217,7 +226,7 @@ def fmt(entry: dict[str, Any] | None) -> str:
     return "— | —" if entry is None else f"{entry['time']:.3g} | {entry['error']:.2e}"
 
 
-def table(rows: list[dict[str, Any]], tta: dict[str, Any]) -> str:
+def table(rows: list[dict[str, Any]], ttas: list[tuple[str, dict[str, Any]]]) -> str:
     head = (
         "| d | n | nodes | anisph s | anisph e_p | P1 s | P1 error | P2 s | P2 error |\n"
         "|---|---|---|---|---|---|---|---|---|"
@@ -228,18 +237,19 @@ def table(rows: list[dict[str, Any]], tta: dict[str, Any]) -> str:
             f"| {r['dim']} | {r['n']} | {r['nodes']} | {fmt(r['anisph'])} | "
             f"{fmt(r.get('P1'))} | {fmt(r.get('P2'))} |"
         )
-    times = tta["time_to_target"]
+    for label, tta in ttas:
+        times = tta["time_to_target"]
 
-    def seconds(key: str) -> str:
-        if times[key] is None:
-            return "—"
-        return f"{times[key]:.3g} s" + (" (extrapolated)" if tta["extrapolated"][key] else "")
+        def seconds(key: str, tta: dict[str, Any] = tta, times: dict = times) -> str:
+            if times[key] is None:
+                return "—"
+            return f"{times[key]:.3g} s" + (" (extrapolated)" if tta["extrapolated"][key] else "")
 
-    ratios = ", ".join(f"{k} = {v:.3g}" for k, v in tta["ratios"].items()) or "—"
-    lines.append(
-        f"\nTime to e = {tta['target_error']:.2e} (the finest anisph error; log-log fit): "
-        f"anisph {seconds('anisph')}, P1 {seconds('P1')}, P2 {seconds('P2')}; ratio {ratios}"
-    )
+        ratios = ", ".join(f"{k} = {v:.3g}" for k, v in tta["ratios"].items()) or "—"
+        lines.append(
+            f"\nTime to e = {tta['target_error']:.2e} ({label}; log-log between sizes): "
+            f"anisph {seconds('anisph')}, P1 {seconds('P1')}, P2 {seconds('P2')}; ratio {ratios}"
+        )
     return "\n".join(lines)
 
 
@@ -249,6 +259,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sizes-3d", type=int, nargs="*", default=SIZES_3D)
     parser.add_argument("--large", action="store_true", help="add 2D n = 1000")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--scheme", default="auto", help="anisph's scheme (default: auto)")
+    parser.add_argument("--target", type=float, default=TARGET, help="the fixed target error")
     parser.add_argument("--output", default=str(DEFAULT_OUTPUT))
     args = parser.parse_args(argv)
     if args.repeats < 1:
@@ -264,16 +276,22 @@ def main(argv: list[str] | None = None) -> int:
     for dim, ns in sizes.items():
         if not ns:
             continue
-        rows = [run_size(dim, n, args.repeats, peers) for n in ns]
+        rows = [run_size(dim, n, args.repeats, peers, args.scheme) for n in ns]
         tta = summary(rows)
-        print(f"\n{dim}D, {CASES[dim][0]} (median of {args.repeats}):\n", flush=True)
-        print(table(rows, tta), flush=True)
-        results.append({"dim": dim, "rows": rows, "time_to_accuracy": tta})
+        fixed = summary(rows, args.target)
+        print(
+            f"\n{dim}D, {CASES[dim][0]}, anisph scheme {args.scheme} (median of {args.repeats}):\n",
+            flush=True,
+        )
+        print(table(rows, [("the finest anisph error", tta), ("the target", fixed)]), flush=True)
+        results.append({"dim": dim, "rows": rows, "time_to_accuracy": tta, "time_to_target": fixed})
     meta = {
         **environment(),
         "scikit-fem": skfem.__version__ if peers else None,
         "pyamg": pyamg.__version__,
         "repeats": args.repeats,
+        "scheme": args.scheme,
+        "target": args.target,
         "jitter": JITTER,
         "rtol": RTOL,
         "reference": "scikit-fem P1/P2 on the Delaunay mesh of the same nodes, pyamg SA + CG",
