@@ -67,6 +67,8 @@ class Capabilities:
         (:meth:`Scheme.candidate_radius`); a part of a distributed cloud needs ghosts that far
     index_lists : the paths in :attr:`Assembly.diagnostics` of lists of particle indices (a
         distributed solve renumbers them to the whole cloud's)
+    counts : the paths in :attr:`Assembly.diagnostics` of counts that a distributed solve sums
+        over the parts (each part counting its owned rows' share: :meth:`Scheme.for_part`)
     nonlinear : its operator depends on the pressure: its :class:`Assembly` carries a
         :class:`NonlinearForm` and the driver iterates (:mod:`anisph.system.picard`)
     """
@@ -81,6 +83,7 @@ class Capabilities:
     matrix_free: bool = False
     positive_stencils: bool = False
     index_lists: tuple[tuple[str, ...], ...] = ()
+    counts: tuple[tuple[str, ...], ...] = ()
     nonlinear: bool = False
 
     def __post_init__(self) -> None:

@@ -10,7 +10,9 @@ cloud's. :func:`anisph.operators.auto.choose` reads the same quantities.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,6 +41,9 @@ class Frame:
         fit's equations, :func:`anisph.operators.jump_fit.fit`); None: all, numbered in order
     fit_solver : solves the jump fit's least-change problem of the whole cloud from the parts'
         pieces (None: :func:`anisph.operators.jump_fit.solve_fit` on this part's)
+    reduce : reduce(value, op) over every part (:attr:`anisph.operators.base.Part.reduce`), for
+        what an assembly takes from the whole cloud at each pressure (ntpfa's round-off
+        threshold); None: this part alone
     """
 
     metric: NDArray[np.float64]
@@ -49,6 +54,7 @@ class Frame:
     ids: NDArray[np.int64] | None = None
     owned: NDArray[np.bool_] | None = None
     fit_solver: FitSolver | None = None
+    reduce: Callable[[Any, str], Any] | None = None
 
 
 def log_sum(tensors: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -19,6 +19,13 @@ from ...core.tensors import TensorField
 from ..positive import DIRICHLET, FLUX
 from ..voronoi.tessellation import Tessellation
 
+SLIVER = 1e-8
+"""Faces of the Voronoi cells below this fraction of spacing^(d-1) are left out: the
+triangulation's slivers between co-spherical points (boundary particles on a face of the box,
+3D lattices, split by voronoi's joggle) from 1e-13 of it, the smallest of which exist or not by
+round-off of the whole point set (measured up to 1e-10: a part of the cloud resolves them
+otherwise); their averaging points would join the cones, their pyramids the volumes."""
+
 
 @dataclass(frozen=True, eq=False)
 class FaceGeometry:
@@ -72,17 +79,34 @@ class FaceGeometry:
         return len(self.y)
 
 
-def from_tessellation(tess: Tessellation) -> FaceGeometry:
+def from_tessellation(tess: Tessellation, spacing: float) -> FaceGeometry:
     """The faces of voronoi's cells in y: the Voronoi faces (the planes bisect y_a y_b, so
-    d_a = d_b = |y_b - y_a| / 2), the DIRICHLET patches as boundary faces with the owner's foot,
-    and the other patches linear as in voronoi (a two-point flux to the nearest boundary particle
-    of the face, or the prescribed outflow)."""
+    d_a = d_b = |y_b - y_a| / 2) but the triangulation's slivers (area at most :data:`SLIVER`
+    ``spacing``^(d-1), their pyramids taken off the cells' volumes), the DIRICHLET patches as
+    boundary faces with the owner's foot, and the other patches linear as in voronoi (a
+    two-point flux to the nearest boundary particle of the face, or the prescribed outflow)."""
     metric = tess.metric
     n, d = tess.points.shape
     tensors = np.einsum("ij,njk,kl->nil", metric, tess.tensors, metric)
     cells, vol = tess.cells, tess.volumes
     patches, kind = cells.patches, tess.kind
-    half = tess.length / 2
+    sliver = cells.area <= SLIVER * spacing ** (d - 1)
+    live = np.flatnonzero(~sliver)
+    if cells.volume is None and sliver.any():
+        # The pyramids of the slivers (tessellate's volumes) go with them.
+        pyramid = (cells.area * tess.length / (2 * d))[sliver]
+        ends = np.concatenate([cells.a[sliver], cells.b[sliver]])
+        vol = vol - np.bincount(ends, weights=np.concatenate([pyramid, pyramid]), minlength=n)
+    # The faces in the order of their particles' numbers, a < b, and the boundary faces in that
+    # of their owners: the cones' choice between candidates at equal angles (the symmetric
+    # cells of boundary particles on a box face) follows this order, so that a part of the cloud
+    # (its particles numbered in the same order) chooses as the whole.
+    low, high = np.minimum(cells.a[live], cells.b[live]), np.maximum(cells.a[live], cells.b[live])
+    order = np.lexsort((high, low))
+    face = live[order]
+    a, b = low[order], high[order]
+    normal = np.where((cells.a[face] == a)[:, None], tess.unit[face], -tess.unit[face])
+    half = tess.length[face] / 2
     rows: list[NDArray[np.int64]] = []
     cols: list[NDArray[np.int64]] = []
     vals: list[NDArray[np.float64]] = []
@@ -106,18 +130,28 @@ def from_tessellation(tess: Tessellation) -> FaceGeometry:
         linear = sp.csr_matrix(
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
         )
-    dirichlet = kind == DIRICHLET
+    dirichlet = np.flatnonzero(kind == DIRICHLET)
+    dirichlet = dirichlet[
+        np.lexsort(
+            (
+                patches.area[dirichlet],
+                patches.side[dirichlet],
+                patches.target[dirichlet],
+                patches.owner[dirichlet],
+            )
+        )
+    ]
     return FaceGeometry(
         y=tess.y,
         tensors=tensors,
         volumes=vol,
-        a=cells.a,
-        b=cells.b,
-        normal=tess.unit,
-        area=cells.area,
+        a=a,
+        b=b,
+        normal=normal,
+        area=cells.area[face],
         d_a=half,
         d_b=half,
-        multiplier=np.ones(len(cells.a)),
+        multiplier=np.ones(len(face)),
         owner=patches.owner[dirichlet],
         target=patches.target[dirichlet],
         b_normal=patches.normal[dirichlet],

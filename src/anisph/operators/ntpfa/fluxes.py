@@ -19,6 +19,7 @@ coefficients frozen at the previous iterate (Picard). Where the residuals have o
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -135,21 +136,24 @@ def one_sided(geo: FaceGeometry) -> OneSided:
     second[faces[two_sided]] = n_faces + np.arange(n_two)
     direction = np.concatenate([normal, -normal[two_sided], geo.b_normal])
     size = np.concatenate([area, area[two_sided], geo.b_area])
-    conormal = size[:, None] * np.einsum("sij,sj->si", geo.tensors[cell], direction)
+    # The cones hold the direction M n, their coefficients then scaled by the area A: which of
+    # two candidates at equal angles a cone takes must not turn on the round-off of A (a part
+    # of a distributed cloud sums its faces' areas in another order).
+    toward = np.einsum("sij,sj->si", geo.tensors[cell], direction)
     y = geo.y
     averaging = harmonic_points(
         y[a], y[b], geo.tensors[a], geo.tensors[b], normal, geo.d_a, geo.d_b
     )
     table = _candidates(geo, averaging, with_neighbours=False)
-    chosen, alpha, ok = decompose(conormal, cell, table[0], table[1])
-    picks = [_picked(table, chosen, alpha)]
+    chosen, alpha, ok = decompose(toward, cell, table[0], table[1])
+    picks = [_picked(table, chosen, size[:, None] * alpha)]
     neighbour = np.zeros(len(cell), dtype=bool)
     if not ok.all():
         wide = _candidates(geo, averaging, with_neighbours=True)
         retry = np.flatnonzero(~ok)
-        found = decompose(conormal[retry], cell[retry], wide[0], wide[1])
+        found = decompose(toward[retry], cell[retry], wide[0], wide[1])
         neighbour[retry[found[2]]] = True
-        s_idx, coef, j, value = _picked(wide, found[0], found[1])
+        s_idx, coef, j, value = _picked(wide, found[0], size[retry, None] * found[1])
         picks.append((retry[s_idx], coef, j, value))
         ok = ok | neighbour
     s_idx, coef, j, value = (np.concatenate(parts) for parts in zip(*picks, strict=True))
@@ -199,6 +203,25 @@ def _picked(
 
 
 @dataclass(frozen=True, eq=False)
+class Share:
+    """A part of a distributed cloud's share of the faces (:meth:`NTPFA.for_part
+    <anisph.operators.ntpfa.NTPFA.for_part>`): the cells of its owned rows are the whole
+    cloud's, its ghosts' may not be.
+
+    Attributes
+    ----------
+    faces : (F + K,) the faces its counts include: an interior face where it owns the face's
+        particle with the smaller number, a boundary face where it owns its cell
+    sides : (S,) the sides of its owned cells
+    maximum : the largest of every part's value (collective)
+    """
+
+    faces: NDArray[np.bool_]
+    sides: NDArray[np.bool_]
+    maximum: Callable[[float], float]
+
+
+@dataclass(frozen=True, eq=False)
 class FaceFluxes:
     """The fluxes of every face of ``geo`` from its one-sided fluxes (module docstring) and the
     operator (L u)_I = -sum_f F_f / V_I they give.
@@ -209,10 +232,14 @@ class FaceFluxes:
     T = A / (d_a / lambda_a + d_b / lambda_b) (consistent only where M n is along n). A boundary
     face with a known pressure takes its owner's one-sided flux (linear), else the two-point
     flux to its point.
+
+    ``share``: a part of a distributed cloud's share of the faces (its counts and the round-off
+    threshold's maximum over every part), None: a whole cloud.
     """
 
     geo: FaceGeometry
     sides: OneSided
+    share: Share | None = None
 
     def fluxes(
         self, u: NDArray[np.float64] | None
@@ -232,7 +259,13 @@ class FaceFluxes:
             same = np.zeros(count, dtype=bool)
         else:
             d = s.R @ u + s.r_data
-            d[np.abs(d) <= ROUND_OFF * float(np.max(np.abs(d), initial=0.0))] = 0.0
+            magnitude = np.abs(d)
+            mine = magnitude if self.share is None else magnitude[self.share.sides]
+            largest = float(np.max(mine, initial=0.0))
+            if self.share is not None:
+                # The whole cloud's largest residual part: the threshold of every part's faces.
+                largest = self.share.maximum(largest)
+            d[magnitude <= ROUND_OFF * largest] = 0.0
             d1 = np.where(first >= 0, d[np.maximum(first, 0)], 0.0)
             d2 = np.where(second >= 0, d[np.maximum(second, 0)], 0.0)
             total = np.abs(d1) + np.abs(d2)
@@ -276,11 +309,12 @@ class FaceFluxes:
         phi = phi + sp.csr_matrix((tp_vals, (tp_rows, tp_cols)), shape=(count, n))
         scale = np.concatenate([geo.multiplier, np.ones(len(geo.owner))])
         phi = sp.diags(scale) @ phi
+        counted = np.ones(count, dtype=bool) if self.share is None else self.share.faces
         counts = {
-            "nonlinear": int(paired.sum()),
-            "mixed_signs": int(mixed.sum()),
-            "one_sided": int((lone1 | lone2).sum()),
-            "two_point": int((~ok1 & ~ok2).sum()),
+            "nonlinear": int((paired & counted).sum()),
+            "mixed_signs": int((mixed & counted).sum()),
+            "one_sided": int(((lone1 | lone2) & counted).sum()),
+            "two_point": int((~ok1 & ~ok2 & counted).sum()),
         }
         return phi.tocsr(), e * scale, counts
 

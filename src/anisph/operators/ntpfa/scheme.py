@@ -4,6 +4,7 @@ form the driver iterates (the package docstring states the method).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -13,12 +14,15 @@ from numpy.typing import NDArray
 from ...core.progress import Reporter
 from ...core.sph import Geometry
 from ...core.tensors import TensorField
-from ..base import Assembly, Capabilities, Scheme, check_choice
+from ..base import Assembly, Capabilities, Part, Reach, Scheme, check_choice
+from ..frame import Frame
 from ..positive import BoxBoundary
+from ..voronoi.cells import lattice_cells
 from ..voronoi.patches import boundary_areas
+from ..voronoi.scheme import REACH
 from ..voronoi.tessellation import tessellate
 from .faces import FaceGeometry, from_grid, from_tessellation
-from .fluxes import FaceFluxes, assembly, one_sided
+from .fluxes import FaceFluxes, OneSided, Share, assembly, one_sided
 
 STARTS = ("two-point", "average")
 """The warm starts: every face's two-point flux (voronoi's, monotone), or the linear average of
@@ -33,6 +37,23 @@ DEFAULT_MAXITER = 300
 DEFAULT_DEPTH = 5
 """Anderson acceleration's depth (previous iterates mixed)."""
 
+COUNTS = tuple(
+    ("ntpfa", key)
+    for key in (
+        "faces",
+        "boundary_faces",
+        "sides",
+        "no_cone",
+        "neighbour_cones",
+        "nonlinear",
+        "mixed_signs",
+        "one_sided",
+        "two_point",
+    )
+)
+"""The diagnostics that count faces and sides: on a part of a distributed cloud each counts those
+of the part's owned rows (a face: its particle with the smaller number), summed over the parts."""
+
 
 @dataclass(frozen=True)
 class NTPFAOptions:
@@ -45,12 +66,15 @@ class NTPFAOptions:
         their largest entries) the Picard iteration must reach (default :data:`DEFAULT_TOL`)
     picard_maxiter : Picard iterations at most (default :data:`DEFAULT_MAXITER`)
     anderson : Anderson acceleration's depth, 0 for plain Picard (default :data:`DEFAULT_DEPTH`)
+    frame : the box and kind of cells of the whole cloud and the part's particles when the
+        geometry holds a part of it (set by :meth:`NTPFA.for_part`; None: this cloud's own)
     """
 
     start: str = "two-point"
     picard_tol: float = DEFAULT_TOL
     picard_maxiter: int = DEFAULT_MAXITER
     anderson: int = DEFAULT_DEPTH
+    frame: Frame | None = None
 
     def __post_init__(self) -> None:
         check_choice("start", self.start, STARTS)
@@ -62,6 +86,8 @@ class NTPFAOptions:
             low = 1 if name == "picard_maxiter" else 0
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < low:
                 raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+        if self.frame is not None and not isinstance(self.frame, Frame):
+            raise TypeError(f"frame must be a Frame, got {type(self.frame).__name__}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -115,6 +141,7 @@ class NTPFA(Scheme):
         own_pair_flux=True,
         kernel_pairs=False,
         nonlinear=True,
+        counts=COUNTS,
     )
 
     def assemble(
@@ -138,13 +165,13 @@ class NTPFA(Scheme):
             tess = tessellate(
                 geometry,
                 mobility,
-                None,
+                options.frame,
                 boundary,
                 self.name,
                 progress,
                 in_metric=False,
             )
-            geo = from_tessellation(tess)
+            geo = from_tessellation(tess, cloud.spacing)
             patches = tess.cells.patches
             area = boundary_areas(
                 np.concatenate([geo.a, patches.owner]),
@@ -155,7 +182,8 @@ class NTPFA(Scheme):
                 tess.metric,
                 cloud,
             )
-        fluxes = FaceFluxes(geo, one_sided(geo))
+        sides = one_sided(geo)
+        fluxes = FaceFluxes(geo, sides, _share(geo, sides, options.frame))
         report = _report(geo, fluxes)
         if progress is not None:
             progress(
@@ -185,15 +213,63 @@ class NTPFA(Scheme):
         built.nonlinear = form
         return built
 
+    def reach(self, options: NTPFAOptions, reach: Reach) -> float:
+        """voronoi's cells and one more ring, in r: a face's flux combines the one-sided fluxes
+        of both its cells, whose cones read the averaging points (and, as the fallback, the
+        particles) of their own neighbours, so that row I reads the cells of I's neighbours and
+        the points that decide them. Twice voronoi's :data:`~anisph.operators.voronoi.REACH`
+        dx (its bound on the points that decide a cell, for a neighbour's), without its
+        anisotropy factor: the cells are built in r, S = I. A margin: 4 dx gave the whole
+        cloud's rows on 0.2-0.3 jittered lattices in 2D and 3D."""
+        return max(2.0 * REACH, reach.pairs)
+
+    def for_part(self, options: NTPFAOptions, part: Part) -> NTPFAOptions:
+        """The whole cloud's box and kind of cells (in r: S = I), so that a part's owned cells
+        are the whole cloud's; the part's particle numbers and owned rows, which its
+        diagnostics count (:data:`COUNTS`); the parts' reduction, for the round-off threshold
+        of the residual parts, the whole cloud's at each pressure."""
+        metric = np.eye(part.points.shape[1])
+        lower, upper = part.box
+        lattice = bool(part.reduce(lattice_cells(part.points, metric, lower, upper), "and"))
+        frame = Frame(
+            metric=metric,
+            anisotropy=1.0,
+            lower=lower,
+            upper=upper,
+            lattice=lattice,
+            ids=np.asarray(part.ids, dtype=np.int64),
+            owned=part.owned,
+            reduce=part.reduce,
+        )
+        return dataclasses.replace(options, frame=frame)
+
+
+def _share(geo: FaceGeometry, sides: OneSided, frame: Frame | None) -> Share | None:
+    """A part's share of the faces (:class:`~anisph.operators.ntpfa.fluxes.Share`) from the
+    whole cloud's frame; None on a whole cloud."""
+    if frame is None or frame.owned is None or frame.ids is None or frame.reduce is None:
+        return None
+    ids, owned, reduce = frame.ids, frame.owned, frame.reduce
+    first = np.where(ids[geo.a] < ids[geo.b], geo.a, geo.b)
+    return Share(
+        faces=np.concatenate([owned[first], owned[geo.owner]]),
+        sides=owned[sides.cell],
+        maximum=lambda value: float(reduce(value, "max")),
+    )
+
 
 def _report(geo: FaceGeometry, fluxes: FaceFluxes) -> dict[str, Any]:
-    sides = fluxes.sides
+    """The counts of faces and sides (a part's: those of its owned rows)."""
+    sides, share = fluxes.sides, fluxes.share
+    n_faces = len(geo.a)
+    faces = np.ones(n_faces + len(geo.owner), dtype=bool) if share is None else share.faces
+    mine = np.ones(len(sides.cell), dtype=bool) if share is None else share.sides
     return {
-        "faces": len(geo.a),
-        "boundary_faces": len(geo.owner),
-        "sides": len(sides.cell),
-        "no_cone": int((~sides.ok).sum()),
-        "neighbour_cones": int(sides.neighbour.sum()),
+        "faces": int(faces[:n_faces].sum()),
+        "boundary_faces": int(faces[n_faces:].sum()),
+        "sides": int(mine.sum()),
+        "no_cone": int((~sides.ok & mine).sum()),
+        "neighbour_cones": int((sides.neighbour & mine).sum()),
     }
 
 
