@@ -1,7 +1,9 @@
 """The distributed solve is the serial one: for every scheme and every communicator size, the
 pressure equals :func:`anisph.solve`'s to 1e-8 relative, on a 2D and a 3D case, a case with
 Neumann rows and a heterogeneous one; the gathered matrix equals the serial matrix entry by
-entry."""
+entry. ntpfa's Picard iteration, distributed, reaches the serial pressure with the serial
+diagnostics, on FVCA5 test 5, a medium whose principal directions turn at a jump (auto's
+choice) and in 3D."""
 
 from __future__ import annotations
 
@@ -12,8 +14,9 @@ import numpy as np
 import pytest
 
 import anisph
-from anisph.core.exceptions import AnisphWarning
+from anisph.core.exceptions import AnisphWarning, SolverError
 from anisph.operators import AUTO, SCHEMES, get_scheme
+from anisph.operators.ntpfa import NTPFA
 
 from .conftest import SIZES, needs_mpi, split
 
@@ -79,6 +82,47 @@ def _graded() -> anisph.Problem:
     return anisph.cases.get_case("seed").problem(cloud)
 
 
+def _fvca5(jitter: float) -> anisph.Problem:
+    # 33 x 33: the parts are wider than ntpfa's 10 dx halo, so that its reach is tested.
+    cloud = anisph.lattice((33, 33))
+    if jitter:
+        cloud = anisph.jitter(cloud, jitter, seed=1)
+    return anisph.cases.get_case("fvca5-5").problem(cloud)
+
+
+def _tensor(degrees: float, eigenvalues: tuple[float, ...]) -> np.ndarray:
+    t = np.radians(degrees)
+    r = np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
+    return r @ np.diag(eigenvalues) @ r.T
+
+
+def _turning() -> anisph.Problem:
+    # M jumps at y = 0.41, off the faces, and its principal directions turn there (the serial
+    # ntpfa tests' tensors): auto takes ntpfa. The round-off threshold of the residual parts read
+    # over a rank's ghosts' sides too put it 1.4e-7 off.
+    lower, upper = _tensor(-20.0, (1.0, 1e-2)), _tensor(50.0, (5.0, 0.5))
+
+    def mobility(x):
+        return np.where((x[:, 1] > 0.41)[:, None, None], upper, lower)
+
+    def source(x):
+        return np.exp(-20.0 * np.sum((x - 0.5) ** 2, axis=1))
+
+    cloud = anisph.jitter(anisph.lattice((33, 33)), 0.3, seed=2)
+    return anisph.Problem(cloud, mobility, source=source, dirichlet=lambda x: x[:, 0])
+
+
+def _turning_3d() -> anisph.Problem:
+    rng = np.random.default_rng(0)
+    below, above = (a @ a.T + 0.05 * np.eye(3) for a in rng.normal(size=(2, 3, 3)))
+
+    def mobility(x):
+        return np.where((x[:, 2] > 0.43)[:, None, None], above, below)
+
+    cloud = anisph.jitter(anisph.lattice((12, 12, 12)), 0.2, seed=3)
+    return anisph.Problem(cloud, mobility, source=1.0, dirichlet=lambda x: x[:, 0] + x[:, 1])
+
+
 CASES = {
     "2d": _seed_2d,
     "disc": _disc,
@@ -90,10 +134,18 @@ CASES = {
     "graded": _graded,
 }
 
+NONLINEAR_CASES = {
+    "fvca5": lambda: _fvca5(0.0),
+    "fvca5-jitter": lambda: _fvca5(0.3),
+    "turning": _turning,
+    "turning-3d": _turning_3d,
+}
+"""ntpfa's own cases (not in the slow run of every scheme on :data:`CASES`)."""
+
 
 @cache
 def problem(name: str) -> anisph.Problem:
-    return CASES[name]()
+    return {**CASES, **NONLINEAR_CASES}[name]()
 
 
 @cache
@@ -103,17 +155,16 @@ def serial(name: str, scheme: str) -> anisph.Solution:
         return anisph.solve(problem(name), scheme=scheme, tol=1e-12)
 
 
-LINEAR = tuple(name for name in SCHEMES if not get_scheme(name).capabilities.nonlinear)
-"""The schemes the parallel backend runs (a nonlinear one is refused)."""
-
-
-def test_a_nonlinear_scheme_is_refused():
-    comm = split(1)
-    if comm is None:
-        return
-    with pytest.raises(ValueError, match="nonlinear"):
-        anisph.parallel.solve(problem("2d"), scheme="ntpfa", comm=comm)
-    comm.Free()
+def matrix_tol(scheme: str) -> float:
+    """Agreement of the gathered matrix: a nonlinear scheme's is A(p) at its fixed point, whose
+    pressure agrees to the Picard tolerance's effect, not to round-off."""
+    if scheme != AUTO and get_scheme(scheme).capabilities.nonlinear:
+        return 1e-10
+    if scheme == "high-order":
+        # A part sums each row's moments over its pairs in another order; the degree-4 fit
+        # amplifies that rounding by its condition number (up to 1e6).
+        return 1e-10
+    return 1e-12
 
 
 def test_variable_smoothing_of_a_distributed_problem_is_refused():
@@ -129,8 +180,9 @@ def test_variable_smoothing_of_a_distributed_problem_is_refused():
 
 
 def agreement(name: str, scheme: str, size: int, **options):
-    """(max |p - p_serial| / max |p_serial|, the same for the matrix, the solve's info) on the
-    world's first ``size`` ranks; None on the others."""
+    """(max |p - p_serial| / max |p_serial|, the same for the matrix and the right-hand side, the
+    solve's info, the serial solve's info) on the world's first ``size`` ranks; None on the
+    others."""
     comm = split(size)
     if comm is None:
         return None
@@ -148,10 +200,10 @@ def agreement(name: str, scheme: str, size: int, **options):
         matrix, rhs = system
         dA = abs(matrix - reference.matrix).max() / abs(reference.matrix).max()
         db = np.abs(rhs - reference.rhs).max() / max(np.abs(reference.rhs).max(), 1.0)
-        result = (dp / np.abs(reference.pressure).max(), dA, db)
-    result = comm.bcast(result, root=0)
+        result = (dp / np.abs(reference.pressure).max(), dA, db, reference.info)
+    dp, dA, db, reference_info = comm.bcast(result, root=0)
     comm.Free()
-    return (*result, solution.info)
+    return dp, dA, db, solution.info, reference_info
 
 
 @pytest.mark.parametrize("size", SIZES)
@@ -160,7 +212,7 @@ def test_pressure_and_matrix_equal_the_serial_ones(scheme, size):
     found = agreement("2d", scheme, size)
     if found is None:
         return
-    dp, dA, db, info = found
+    dp, dA, db, info, _ = found
     assert dp < TOL
     assert dA < 1e-12 and db < 1e-12
     assert info["ranks"] == size and sum(info["owned"]) == problem("2d").cloud.n
@@ -169,17 +221,17 @@ def test_pressure_and_matrix_equal_the_serial_ones(scheme, size):
 @pytest.mark.slow
 @pytest.mark.parametrize("size", SIZES)
 @pytest.mark.parametrize("case", list(CASES))
-@pytest.mark.parametrize("scheme", [*LINEAR, AUTO])
+@pytest.mark.parametrize("scheme", [*SCHEMES, AUTO])
 def test_every_scheme_and_case_equals_serial(scheme, case, size):
     found = agreement(case, scheme, size)
     if found is None:
         return
-    dp, dA, db, info = found
+    dp, dA, db, info, reference = found
     assert dp < TOL, f"{scheme} on {case}, {size} ranks: pressure off by {dp:.2g}"
-    assert dA < 1e-12, f"{scheme} on {case}, {size} ranks: matrix off by {dA:.2g}"
-    assert db < 1e-12
-    if scheme == AUTO:
-        assert info["scheme"] == serial(case, AUTO).info["scheme"]
+    tol = matrix_tol(reference["scheme"])
+    assert dA < tol, f"{scheme} on {case}, {size} ranks: matrix off by {dA:.2g}"
+    assert db < tol
+    assert info["scheme"] == reference["scheme"]
 
 
 @pytest.mark.parametrize("size", SIZES)
@@ -189,7 +241,7 @@ def test_a_domain_travels_with_the_parts(case, scheme, size):
     found = agreement(case, scheme, size)
     if found is None:
         return
-    dp, dA, db, _ = found
+    dp, dA, db, _, _ = found
     assert dp < TOL and dA < 1e-12 and db < 1e-12
 
 
@@ -199,8 +251,8 @@ def test_variable_smoothing_equals_serial(scheme, size):
     found = agreement("graded", scheme, size)
     if found is None:
         return
-    dp, dA, db, info = found
-    assert info["smoothing"] == "variable" == serial("graded", scheme).info["smoothing"]
+    dp, dA, db, info, reference = found
+    assert info["smoothing"] == "variable" == reference["smoothing"]
     assert dp < TOL and dA < 1e-12 and db < 1e-12
 
 
@@ -209,7 +261,7 @@ def test_mfdm_halo_follows_the_anisotropy(size):
     found = agreement("strong", "mfdm", size)
     if found is None:
         return
-    dp, dA, _, _ = found
+    dp, dA, _, _, _ = found
     assert dp < TOL and dA < 1e-12
 
 
@@ -219,8 +271,63 @@ def test_amg_solves_agree_with_the_direct_serial_solve(case, scheme, size):
     found = agreement(case, scheme, size, solver="amg")
     if found is None:
         return
-    dp, _, _, info = found
+    dp, _, _, info, _ = found
     assert dp < TOL
     assert info["ksp_type"] == ("cg" if scheme == "voronoi" else "gmres")
     assert info["iterations"] > 1
     assert info["residual"] <= max(1e-12, info["residual_floor"])
+
+
+@pytest.mark.parametrize("size", SIZES)
+@pytest.mark.parametrize("case", list(NONLINEAR_CASES))
+def test_ntpfa_iterates_to_the_serial_pressure(case, size):
+    # The turning medium by auto's choice, the others by name.
+    scheme = AUTO if case == "turning" else "ntpfa"
+    found = agreement(case, scheme, size)
+    if found is None:
+        return
+    dp, dA, db, info, reference = found
+    assert info["scheme"] == reference["scheme"] == "ntpfa"
+    assert dp < TOL, f"{case}, {size} ranks: pressure off by {dp:.2g}"
+    assert dA < matrix_tol("ntpfa") and db < matrix_tol("ntpfa")
+    # Faces, fallbacks and the last iterate's combinations counted over the whole cloud.
+    assert info["ntpfa"] == reference["ntpfa"]
+    assert info["ntpfa"]["faces"] > 0 and info["ntpfa"]["nonlinear"] > 0
+    # The same iteration: the residuals are global norms, Anderson's least squares global.
+    picard, serial_picard = info["picard"], reference["picard"]
+    assert picard["iterations"] > 1
+    assert abs(picard["iterations"] - serial_picard["iterations"]) <= 1
+    assert picard["residual"] <= get_scheme("ntpfa").options().picard_tol
+    assert info["residual"] == picard["residual"]
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_a_part_of_a_3d_cloud_has_the_whole_clouds_cones(size, monkeypatch):
+    # At 12^3 the 10 dx halo holds every particle; 5 dx (enough, measured) leaves the parts
+    # their own triangulations. Their boundary cells must then take the whole cloud's faces
+    # (not its slivers, which a part resolves otherwise: 1e-5 off with them) and cones (ties
+    # between candidates broken alike).
+    monkeypatch.setattr(NTPFA, "reach", lambda self, options, reach: 5.0)
+    found = agreement("turning-3d", "ntpfa", size)
+    if found is None:
+        return
+    dp, dA, _, info, reference = found
+    assert dp < TOL and dA < matrix_tol("ntpfa")
+    assert info["ntpfa"] == reference["ntpfa"]
+    if size > 1:
+        assert info["halo_width"] == 5.0 and max(info["ghosts"]) < problem("turning-3d").cloud.n
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_ntpfa_raises_where_picard_does_not_converge(size):
+    comm = split(size)
+    if comm is None:
+        return
+    options = dict(scheme="ntpfa", picard_maxiter=2, anderson=0)
+    with pytest.raises(SolverError, match="did not converge") as caught:
+        anisph.parallel.solve(problem("fvca5"), comm=comm, **options)
+    with pytest.raises(SolverError, match="did not converge") as serially:
+        anisph.solve(problem("fvca5"), **options)
+    comm.Free()
+    assert len(caught.value.residuals) == 3
+    assert np.allclose(caught.value.residuals, serially.value.residuals, rtol=1e-8)

@@ -16,7 +16,12 @@ Steps (every one collective over the communicator):
    (:class:`~anisph.parallel.problem.LocalProblem`) as :func:`anisph.solve` does, keeps its own
    rows, maps their columns to the global numbering and hands them to a PETSc matrix, which is
    solved (:mod:`anisph.parallel.linear`);
-5. the pressure reaches the ghosts again; flux and outflow are computed on each rank's own
+5. a nonlinear scheme (ntpfa) iterates from that solve as in serial
+   (:func:`anisph.system.picard.iterate` on the rank's rows, its
+   :class:`~anisph.system.picard.Layout`): at each iterate the ghosts receive the pressure,
+   each rank rebuilds its rows at it, the residual's norms and Anderson's least squares run
+   over every rank's rows, and the linear step is step 4's solve;
+6. the pressure reaches the ghosts again; flux and outflow are computed on each rank's own
    particles, as in serial.
 
 The rows are the serial rows: the same arithmetic on the same particles, up to the order of
@@ -48,10 +53,11 @@ from ..operators.auto import Medium, decide
 from ..operators.base import Part as SchemePart
 from ..operators.frame import anisotropy_of
 from ..operators.positive import DEFAULT_MAX_RADIUS, default_max_radius
-from ..system.assembled import Assembled, assemble_system, kernel_pairs_needed
+from ..system.assembled import Assembled, assemble_system, kernel_pairs_needed, system_around
 from ..system.driver import resolve_options
 from ..system.flux import flux_values
 from ..system.options import Discretisation, SolverOptions
+from ..system.picard import Layout, iterate
 from ..system.problem import Problem
 from ..system.solvers import DIRECT_MAX_NNZ, FILTER_THETA, SYMMETRY_TOL, filtered_matrix
 from . import halo as halos
@@ -259,11 +265,6 @@ def solve(
         chosen = {"scheme": name, "reason": reason}
         say(f"scheme auto: {name} ({reason})")
     scheme = get_scheme(disc.scheme)
-    if scheme.capabilities.nonlinear:
-        raise ValueError(
-            f"scheme {disc.scheme!r} is nonlinear: the parallel backend does not iterate it yet; "
-            "solve it with anisph.solve (serial), or use scheme='voronoi' here"
-        )
     smoothing = disc.smoothing
     if smoothing == "auto":
         smoothing = "variable" if graded(widest, disc.eta_in_effect) else "uniform"
@@ -313,91 +314,51 @@ def solve(
         lengths = ranks.local.get("smoothing_length")
         geometry, pairs, built = _assemble(local, disc, options, box, any_neumann, say, lengths)
     _warn_once(comm, caught)
-    paths = INDEX_LISTS + scheme.capabilities.index_lists
-    _global_indices(comm, built.info, paths, ranks.local["index"], ranks.is_owned)
     timings["assembly"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
     own = ranks.owned_rows
-    # The rank's rows are taken from A; the Assembled no longer holds it.
-    A_local, built.A = built.A, None
-    # Every row is the rank's own when it has no ghosts (one rank): no copy.
-    rows = A_local if len(own) == A_local.shape[0] else sp.csr_matrix(A_local[own])
-    b_own = built.b[own]
-    gid = ranks.local["gid"]
+    rows = _own_rows(built.A, own)
     nnz = int(comm.allreduce(int(rows.nnz), op=MPI.SUM))
     _warn_unstable(comm, rows, own, local, disc.scheme)
-    method = opts.solver
-    if method == "auto":
-        method = "direct" if nnz <= DIRECT_MAX_NNZ else "amg"
-    symmetric = None
-    if method == "amg" and built.row_scale is not None and not local.pure_neumann:
-        symmetric = _symmetric_system(comm, local, A_local, built, own, gid, first, n_global)
-    if symmetric is not None:
-        A, b = symmetric
-        P = None
-    elif local.pure_neumann:
-        A, b = _bordered(comm, local, rows, b_own, gid, first, n_global, own)
-        P = None
-    else:
-        A = linear.create_matrix(comm, _to_global(rows, gid, n_global), first, n_global)
-        b = linear.vector(comm, b_own, n_global)
-        P = None
-        if method == "amg":
-            filtered = filtered_matrix(A_local, FILTER_THETA)
-            filtered = filtered if len(own) == filtered.shape[0] else filtered[own]
-            P = linear.create_matrix(comm, _to_global(filtered, gid, n_global), first, n_global)
+    solver = _Solver(comm, local, ranks, first, n_global, opts, built.row_scale, timings)
+    # The rank's rows are taken from A; the Assembled no longer holds it.
+    A_local, built.A = built.A, None
+    p_own, lin = solver(A_local, built.b, say, rows)
     del A_local
-    timings["petsc_setup"] = time.perf_counter() - t0
-    kind = " (CG on the symmetric system)" if symmetric is not None else ""
-    say(f"system: {n_global} rows, nnz {nnz}, {method}{kind} ({timings['petsc_setup']:.2f} s)")
-
-    # The serial solver's check: the true residual of A itself (also after the reduction).
-    bnorm = float(np.sqrt(comm.allreduce(float(b_own @ b_own), op=MPI.SUM)))
-
-    def at_particles(x: Any) -> NDArray[np.float64]:
-        return ranks.to_local(np.asarray(x.getArray(readonly=True))[: ranks.n_owned].copy())
-
-    def residual(x: Any) -> float:
-        r = b_own - rows @ at_particles(x)
-        norm = float(np.sqrt(comm.allreduce(float(r @ r), op=MPI.SUM)))
-        return norm / bnorm if bnorm > 0 else norm
-
-    def floor(x: Any) -> float:
-        return linear.residual_floor(comm, rows, at_particles(x), bnorm)
-
-    t0 = time.perf_counter()
-    x, lin = linear.solve(
-        comm,
-        A,
-        b,
-        solver=method,
-        tol=opts.tol,
-        maxiter=opts.maxiter,
-        krylov=opts.krylov,
-        symmetric=symmetric is not None,
-        preconditioner=P,
-        residual=None if local.pure_neumann else residual,
-        residual_floor=None if local.pure_neumann else floor,
-    )
-    timings["solve"] = time.perf_counter() - t0
-    values = np.asarray(x.getArray(readonly=True)).copy()
-    for obj in (A, P, b, x):
-        if obj is not None:
-            obj.destroy()
-    p_own = values[: ranks.n_owned]
-    if local.pure_neumann:
-        lin.update(_neumann_multiplier(comm, local, values, own, opts.neumann_tol))
-    say(
-        f"solve ({lin['solver']}): {lin['iterations']} iterations, residual "
-        f"{lin['residual']:.2g} in {timings['solve']:.2f} s"
-    )
-
-    t0 = time.perf_counter()
     # Identity rows: an iterative solve meets them to its tolerance; the data are known exactly.
-    dirichlet_at = np.cumsum(local.dirichlet_mask) - 1
     fixed = local.dirichlet_mask[own]
-    p_own[fixed] = local.dirichlet_values[dirichlet_at[own][fixed]]
+    known = local.dirichlet_values[(np.cumsum(local.dirichlet_mask) - 1)[own][fixed]]
+    p_own[fixed] = known
+    picard = None
+    if built.nonlinear is not None:
+        # The warm start's solution, then the scheme's nonlinear iteration on the ranks'
+        # rows (the pressure's ghosts exchanged before each rebuild, the norms and Anderson's
+        # least squares reduced over the ranks); the system at its fixed point gives the
+        # outflows and the fluxes, as in serial.
+        t0 = time.perf_counter()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", AnisphWarning)
+            p_own, built, picard = iterate(
+                built.nonlinear,
+                p_own,
+                lambda again: system_around(local, geometry, disc, again),
+                solver,
+                fixed,
+                say,
+                _Layout(ranks),
+            )
+        _warn_once(comm, caught)
+        lin["iterations"] = picard["linear_iterations"] + lin["iterations"]
+        lin["residual"] = picard["residual"]
+        p_own[fixed] = known
+        rows = _own_rows(built.A, own)
+        timings["picard"] = time.perf_counter() - t0
+    b_own = built.b[own]
+    paths = INDEX_LISTS + scheme.capabilities.index_lists
+    _global_indices(comm, built.info, paths, ranks.local["index"], ranks.is_owned)
+    _summed(comm, built.info, scheme.capabilities.counts)
+
+    t0 = time.perf_counter()
     p = ranks.to_local(p_own)
     u, outflow = _flux_and_outflow(local, disc, geometry, built, rows, p, own)
     if part.scale is not None:
@@ -434,6 +395,8 @@ def solve(
     for key, value in built.info.items():
         info.setdefault(key, value)
     info.update(lin)
+    if picard is not None:
+        info["picard"] = picard
     info["timings"] = {key: comm.allreduce(value, op=MPI.MAX) for key, value in timings.items()}
     return ParallelSolution(
         comm=comm,
@@ -447,6 +410,145 @@ def solve(
         info=info,
         system=(rows, b_own, ranks.local["index"]) if keep_system else None,
     )
+
+
+class _Solver:
+    """The distributed solves of a rank's systems: A p = b from the rows of its particles and
+    ghosts (local columns), as the serial driver solves it (``solver`` "auto": direct up to
+    :data:`~anisph.system.solvers.DIRECT_MAX_NNZ` entries; the symmetric reduction with the
+    warm start's ``row_scale`` where AMG runs; the bordered system of a pure Neumann problem);
+    a nonlinear scheme's Picard iteration calls it once per iterate."""
+
+    def __init__(
+        self,
+        comm: Any,
+        local: LocalProblem,
+        ranks: _Ranks,
+        first: int,
+        n_global: int,
+        opts: SolverOptions,
+        row_scale: NDArray[np.float64] | None,
+        timings: dict[str, float],
+    ) -> None:
+        self.comm, self.local, self.ranks = comm, local, ranks
+        self.first, self.n_global = first, n_global
+        self.opts, self.row_scale, self.timings = opts, row_scale, timings
+
+    def __call__(
+        self,
+        A_local: sp.csr_matrix,
+        b_local: NDArray[np.float64],
+        say: Reporter | None = None,
+        rows: sp.csr_matrix | None = None,
+    ) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        """p at the rank's own particles and the solver's report (``say``: its lines; ``rows``:
+        the rank's own rows of ``A_local`` where the caller holds them); the PETSc set-up and
+        solve times add to ``timings``."""
+        comm, local, ranks, opts = self.comm, self.local, self.ranks, self.opts
+        first, n_global = self.first, self.n_global
+        MPI = mpi()
+        t0 = time.perf_counter()
+        own = ranks.owned_rows
+        if rows is None:
+            rows = _own_rows(A_local, own)
+        b_own = b_local[own]
+        gid = ranks.local["gid"]
+        nnz = int(comm.allreduce(int(rows.nnz), op=MPI.SUM))
+        method = opts.solver
+        if method == "auto":
+            method = "direct" if nnz <= DIRECT_MAX_NNZ else "amg"
+        symmetric = None
+        if method == "amg" and self.row_scale is not None and not local.pure_neumann:
+            symmetric = _symmetric_system(
+                comm, local, A_local, b_local, self.row_scale, own, gid, first, n_global
+            )
+        P = None
+        if symmetric is not None:
+            A, b = symmetric
+        elif local.pure_neumann:
+            A, b = _bordered(comm, local, rows, b_own, gid, first, n_global, own)
+        else:
+            A = linear.create_matrix(comm, _to_global(rows, gid, n_global), first, n_global)
+            b = linear.vector(comm, b_own, n_global)
+            if method == "amg":
+                filtered = filtered_matrix(A_local, FILTER_THETA)
+                filtered = filtered if len(own) == filtered.shape[0] else filtered[own]
+                P = linear.create_matrix(comm, _to_global(filtered, gid, n_global), first, n_global)
+        setup = time.perf_counter() - t0
+        self._add("petsc_setup", setup)
+        if say is not None:
+            kind = " (CG on the symmetric system)" if symmetric is not None else ""
+            say(f"system: {n_global} rows, nnz {nnz}, {method}{kind} ({setup:.2f} s)")
+
+        # The serial solver's check: the true residual of A itself (also after the reduction).
+        bnorm = float(np.sqrt(comm.allreduce(float(b_own @ b_own), op=MPI.SUM)))
+
+        def at_particles(x: Any) -> NDArray[np.float64]:
+            return ranks.to_local(np.asarray(x.getArray(readonly=True))[: ranks.n_owned].copy())
+
+        def residual(x: Any) -> float:
+            r = b_own - rows @ at_particles(x)
+            norm = float(np.sqrt(comm.allreduce(float(r @ r), op=MPI.SUM)))
+            return norm / bnorm if bnorm > 0 else norm
+
+        def floor(x: Any) -> float:
+            return linear.residual_floor(comm, rows, at_particles(x), bnorm)
+
+        t0 = time.perf_counter()
+        x, lin = linear.solve(
+            comm,
+            A,
+            b,
+            solver=method,
+            tol=opts.tol,
+            maxiter=opts.maxiter,
+            krylov=opts.krylov,
+            symmetric=symmetric is not None,
+            preconditioner=P,
+            residual=None if local.pure_neumann else residual,
+            residual_floor=None if local.pure_neumann else floor,
+        )
+        elapsed = time.perf_counter() - t0
+        self._add("solve", elapsed)
+        values = np.asarray(x.getArray(readonly=True)).copy()
+        for obj in (A, P, b, x):
+            if obj is not None:
+                obj.destroy()
+        if local.pure_neumann:
+            lin.update(_neumann_multiplier(comm, local, values, own, opts.neumann_tol))
+        if say is not None:
+            say(
+                f"solve ({lin['solver']}): {lin['iterations']} iterations, residual "
+                f"{lin['residual']:.2g} in {elapsed:.2f} s"
+            )
+        return values[: ranks.n_owned], lin
+
+    def _add(self, key: str, seconds: float) -> None:
+        self.timings[key] = self.timings.get(key, 0.0) + seconds
+
+
+class _Layout(Layout):
+    """A rank's rows of the distributed system for the Picard iteration
+    (:class:`~anisph.system.picard.Layout`): its own rows, its ghosts' pressure from their
+    owners, sums and gathers over the communicator."""
+
+    def __init__(self, ranks: _Ranks) -> None:
+        self.ranks = ranks
+
+    def rows(self, values: Any) -> Any:
+        own = self.ranks.owned_rows
+        return values if len(own) == values.shape[0] else values[own]
+
+    def extend(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+        return self.ranks.to_local(p)
+
+    def sum(self, values: NDArray[np.float64]) -> NDArray[np.float64]:
+        out = np.array(values, dtype=np.float64)
+        self.ranks.comm.Allreduce(mpi().IN_PLACE, out, op=mpi().SUM)
+        return out
+
+    def gather(self, block: NDArray[np.float64]) -> list[NDArray[np.float64]]:
+        return list(self.ranks.comm.allgather(block))
 
 
 def _warn_once(comm: Any, caught: list[warnings.WarningMessage]) -> None:
@@ -496,8 +598,29 @@ def _global_indices(
             holder[path[-1]] = everything
 
 
+def _summed(comm: Any, info: dict[str, Any], paths: tuple[tuple[str, ...], ...]) -> None:
+    """Replace the counts at ``paths`` of ``info`` (each rank's share, its owned rows') by their
+    sums over the ranks."""
+    for path in paths:
+        holder = info
+        for key in path[:-1]:
+            holder = holder.get(key) if isinstance(holder, dict) else None
+        present = isinstance(holder, dict) and path[-1] in holder
+        if not comm.allreduce(present, op=mpi().LOR):
+            continue
+        total = int(comm.allreduce(int(holder[path[-1]]) if present else 0, op=mpi().SUM))
+        if isinstance(holder, dict):
+            holder[path[-1]] = total
+
+
 def _any(comm: Any, mask: NDArray[np.bool_]) -> bool:
     return bool(comm.allreduce(bool(mask.any()), op=mpi().LOR))
+
+
+def _own_rows(A_local: sp.csr_matrix, own: NDArray[np.int64]) -> sp.csr_matrix:
+    """The rank's own rows of its system (local columns); every row where it has no ghosts
+    (one rank): no copy."""
+    return A_local if len(own) == A_local.shape[0] else sp.csr_matrix(A_local[own])
 
 
 def _diagonal(rows: sp.csr_matrix, own: NDArray[np.int64]) -> NDArray[np.float64]:
@@ -624,19 +747,18 @@ def _symmetric_system(
     comm: Any,
     local: LocalProblem,
     A_local: sp.csr_matrix,
-    built: Assembled,
+    b: NDArray[np.float64],
+    scale: NDArray[np.float64],
     own: NDArray[np.int64],
     gid: NDArray[np.int64],
     first: int,
     n_global: int,
 ) -> tuple[Any, Any] | None:
-    """The serial solver's symmetric reduction (diag(s) A on the unknowns, the Dirichlet columns
-    moved to the right-hand side), with the Dirichlet rows kept as identity rows so that the
-    numbering stays; (PETSc matrix, right-hand side), or None where
+    """The serial solver's symmetric reduction (diag(s) A on the unknowns, s = ``scale``, the
+    Dirichlet columns moved to the right-hand side), with the Dirichlet rows kept as identity
+    rows so that the numbering stays; (PETSc matrix, right-hand side), or None where
     the reduced system is not symmetric with a positive diagonal (then GMRES, as in serial)."""
     MPI = mpi()
-    scale = built.row_scale
-    b = built.b
     fixed = local.dirichlet_mask
     unknown_own = ~fixed[own]
     ok = bool(np.isfinite(scale[own]).all() and (scale[own][unknown_own] > 0).all())

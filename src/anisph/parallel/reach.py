@@ -5,7 +5,8 @@ a row is the serial one when every particle it depends on is there. Row I depend
 
 - the particles the scheme's row reaches (:meth:`anisph.operators.base.Scheme.reach`): within 2h
   (h = eta dx) for the kernel sums and gradients, 4h for the two-step products, the largest
-  candidate radius for positive stencils, the points that decide a Voronoi cell;
+  candidate radius for positive stencils, the points that decide a Voronoi cell (for ntpfa,
+  whose face fluxes read both cells' cones, those of the neighbours' cells too);
 - for positive Neumann rows, the largest candidate radius of positive stencils (at least
   :data:`anisph.system.neumann.POSITIVE_MAX_RADIUS`; by default the largest of
   :func:`anisph.operators.positive.default_max_radius` over the medium, which grows with its

@@ -260,10 +260,12 @@ class FaceFluxes:
         else:
             d = s.R @ u + s.r_data
             magnitude = np.abs(d)
+            # A part's largest over its owned cells' sides (the ghosts' cells at the halo's edge
+            # are not the whole cloud's: 1e-7 off with theirs), then over every part: the whole
+            # cloud's threshold.
             mine = magnitude if self.share is None else magnitude[self.share.sides]
             largest = float(np.max(mine, initial=0.0))
             if self.share is not None:
-                # The whole cloud's largest residual part: the threshold of every part's faces.
                 largest = self.share.maximum(largest)
             d[magnitude <= ROUND_OFF * largest] = 0.0
             d1 = np.where(first >= 0, d[np.maximum(first, 0)], 0.0)
