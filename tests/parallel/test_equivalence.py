@@ -315,7 +315,8 @@ def test_a_part_of_a_3d_cloud_has_the_whole_clouds_cones(size, monkeypatch):
     assert dp < TOL and dA < matrix_tol("ntpfa")
     assert info["ntpfa"] == reference["ntpfa"]
     if size > 1:
-        assert info["halo_width"] == 5.0 and max(info["ghosts"]) < problem("turning-3d").cloud.n
+        seen = np.add(info["owned"], info["ghosts"])
+        assert info["halo_width"] == 5.0 and (seen < problem("turning-3d").cloud.n).all()
 
 
 @pytest.mark.parametrize("size", SIZES)
