@@ -153,7 +153,7 @@ def least_squares(
     process's rows), the minimum-norm one where D is rank-deficient.
 
     [D f] = Q [[R, z], [0, rho]] by TSQR (each process's R factor, stacked and factored again):
-    ||f - D gamma||^2 = ||z - R gamma||^2 + rho^2, solved by :func:`numpy.linalg.lstsq` with its
+    ||f - D gamma||^2 = ||z - R gamma||^2 + rho^2, solved by ``numpy.linalg.lstsq`` with its
     default cutoff of the whole D's singular values (eps max(rows, m)), which R shares.
     """
     m = D.shape[1]

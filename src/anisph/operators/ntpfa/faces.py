@@ -82,7 +82,7 @@ class FaceGeometry:
 def from_tessellation(tess: Tessellation, spacing: float) -> FaceGeometry:
     """The faces of voronoi's cells in y: the Voronoi faces (the planes bisect y_a y_b, so
     d_a = d_b = |y_b - y_a| / 2) but the triangulation's slivers (area at most :data:`SLIVER`
-    ``spacing``^(d-1), their pyramids taken off the cells' volumes), the DIRICHLET patches as
+    times spacing^(d-1), their pyramids taken off the cells' volumes), the DIRICHLET patches as
     boundary faces with the owner's foot, and the other patches linear as in voronoi (a
     two-point flux to the nearest boundary particle of the face, or the prescribed outflow)."""
     metric = tess.metric
