@@ -332,3 +332,17 @@ def test_ntpfa_raises_where_picard_does_not_converge(size):
     comm.Free()
     assert len(caught.value.residuals) == 3
     assert np.allclose(caught.value.residuals, serially.value.residuals, rtol=1e-8)
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_high_order_counts_its_lowered_rows_once(size):
+    # Each part counts its owned rows only (a ghost's fit is cut by the halo): the sums are the
+    # serial counts, and the box's corners are among them.
+    found = agreement("2d", "high-order", size)
+    if found is None:
+        return
+    dp, dA, db, info, reference = found
+    assert dp < TOL and dA < matrix_tol("high-order")
+    assert reference["lowered"] >= 4
+    for key in ("lowered", "lowered_interior", "unfitted"):
+        assert info[key] == reference[key], key

@@ -14,12 +14,12 @@ approximate div(M grad p); rows of boundary particles are replaced by the proble
     spherical Schwaiger part + deviatoric two-step part (§5.3)
 :mod:`~anisph.operators.full_moment`
     fourth-moment tensor correction + (div M) . grad p (§5.4)
-:mod:`~anisph.operators.high_order`
-    the kernel-weighted least-squares fit of degree q (4): high order on smooth media (§5.6)
 :mod:`~anisph.operators.two_step`
     D blockdiag(M) G alone, and the two-step product assembled or applied (§5.3)
 :mod:`~anisph.operators.mfdm`
     positive stencils by linear programming (§5.5), on :mod:`~anisph.operators.positive`
+:mod:`~anisph.operators.high_order`
+    the kernel-weighted least-squares fit of degree q (4): high order on smooth media (§5.6)
 :mod:`~anisph.operators.voronoi`
     two-point fluxes on the Voronoi cells in the metric of M, series means across jumps (§12)
 :mod:`~anisph.operators.ntpfa`
@@ -50,15 +50,16 @@ _MODULES = {
     "schwaiger": "schwaiger",
     "lukyanov-vuik": "lukyanov_vuik",
     "full-moment": "full_moment",
-    "high-order": "high_order",
     "two-step": "two_step",
     "mfdm": "mfdm",
+    "high-order": "high_order",
     "voronoi": "voronoi",
     "ntpfa": "ntpfa",
 }
 
 SCHEMES: tuple[str, ...] = tuple(_MODULES)
-"""Names of the schemes, in the order of theory §5 (and §12: voronoi, §14: ntpfa)."""
+"""Names of the schemes, in the order of theory §5 (§5.6: high-order after mfdm; §12: voronoi,
+§14: ntpfa)."""
 
 AUTO = "auto"
 """The scheme name that chooses from the medium and the cloud (:mod:`anisph.operators.auto`)."""

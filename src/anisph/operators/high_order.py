@@ -25,6 +25,7 @@ degree 2 raises ValueError, unless it is a boundary particle: its row is then le
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,7 +41,7 @@ from ..core.progress import Reporter
 from ..core.smoothing import RCOND_FIT
 from ..core.sph import Geometry
 from ..core.tensors import TensorField
-from .base import Assembly, Capabilities, Scheme
+from .base import Assembly, Capabilities, Part, Scheme
 from .positive import BoxBoundary
 
 ETA = 1.7
@@ -60,9 +61,13 @@ class HighOrderOptions:
     ----------
     degree : q, the fit's polynomial degree (one of :data:`DEGREES`; a higher degree needs a
         larger eta)
+    owned : (N,) the rows a part of a distributed cloud owns (set by :meth:`HighOrder.for_part`;
+        None: every row): only they are counted and checked, a ghost's support is cut by the
+        part's halo
     """
 
     degree: int = 4
+    owned: NDArray[np.bool_] | None = dataclasses.field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if isinstance(self.degree, bool) or not isinstance(self.degree, (int, np.integer)):
@@ -86,7 +91,12 @@ class HighOrder(Scheme):
 
     name = "high-order"
     Options = HighOrderOptions
-    capabilities = Capabilities(default_eta=ETA, default_flux="pairs", own_pair_flux=True)
+    capabilities = Capabilities(
+        default_eta=ETA,
+        default_flux="pairs",
+        own_pair_flux=True,
+        counts=(("lowered",), ("lowered_interior",), ("unfitted",)),
+    )
 
     def assemble(
         self,
@@ -108,9 +118,10 @@ class HighOrder(Scheme):
             gradient=not matrix_only,
         )
         level, ratio = fit.level, fit.ratio
+        mine = np.ones(cloud.n, dtype=bool) if options.owned is None else options.owned
         # A boundary particle's row is the boundary row: it may have no fit at all (the end of a
         # 1D cloud sees one neighbour).
-        bad = np.flatnonzero((level < 0) & ~cloud.boundary)
+        bad = np.flatnonzero((level < 0) & ~cloud.boundary & mine)
         if bad.size:
             j = int(bad[0])
             raise ValueError(
@@ -134,12 +145,17 @@ class HighOrder(Scheme):
             pair_flux=flux,
             diagnostics={
                 "degree": int(options.degree),
-                "lowered": int(np.count_nonzero(level > 0)),
-                "lowered_interior": int(np.count_nonzero((level > 0) & ~cloud.boundary)),
-                "unfitted": int(np.count_nonzero(level < 0)),
+                "lowered": int(np.count_nonzero((level > 0) & mine)),
+                "lowered_interior": int(np.count_nonzero((level > 0) & ~cloud.boundary & mine)),
+                "unfitted": int(np.count_nonzero((level < 0) & mine)),
                 "divergence_term": not mobility.is_constant,
             },
         )
+
+    def for_part(self, options: HighOrderOptions, part: Part) -> HighOrderOptions:
+        """The part's owned rows, so that its counts and checks are those rows' (summed over the
+        parts: ``capabilities.counts``)."""
+        return dataclasses.replace(options, owned=np.asarray(part.owned, dtype=bool))
 
 
 class FitFlux(LinearOperator):

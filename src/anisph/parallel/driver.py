@@ -575,6 +575,17 @@ INDEX_LISTS = (("neumann_fallback",),)
 ``capabilities.index_lists``): renumbered to the input's rows (owned only)."""
 
 
+def _at(comm: Any, info: dict[str, Any], path: tuple[str, ...]) -> tuple[Any, bool, bool]:
+    """(the dict of ``info`` on this rank that would hold ``path``, or None; whether it holds its
+    last key here; whether some rank does): collective, so that every rank takes the same
+    branch."""
+    holder: Any = info
+    for key in path[:-1]:
+        holder = holder.get(key) if isinstance(holder, dict) else None
+    present = isinstance(holder, dict) and path[-1] in holder
+    return holder, present, bool(comm.allreduce(present, op=mpi().LOR))
+
+
 def _global_indices(
     comm: Any,
     info: dict[str, Any],
@@ -585,11 +596,8 @@ def _global_indices(
     """Replace the lists of local particle indices at ``paths`` of ``info`` by the whole
     problem's lists of input rows (the owned particles' of every rank)."""
     for path in paths:
-        holder = info
-        for key in path[:-1]:
-            holder = holder.get(key) if isinstance(holder, dict) else None
-        present = isinstance(holder, dict) and path[-1] in holder
-        if not comm.allreduce(present, op=mpi().LOR):
+        holder, present, anywhere = _at(comm, info, path)
+        if not anywhere:
             continue
         local = np.asarray(holder[path[-1]] if present else [], dtype=np.int64)
         mine = [int(i) for i in index[local[owned[local]]]] if local.size else []
@@ -602,11 +610,8 @@ def _summed(comm: Any, info: dict[str, Any], paths: tuple[tuple[str, ...], ...])
     """Replace the counts at ``paths`` of ``info`` (each rank's share, its owned rows') by their
     sums over the ranks."""
     for path in paths:
-        holder = info
-        for key in path[:-1]:
-            holder = holder.get(key) if isinstance(holder, dict) else None
-        present = isinstance(holder, dict) and path[-1] in holder
-        if not comm.allreduce(present, op=mpi().LOR):
+        holder, present, anywhere = _at(comm, info, path)
+        if not anywhere:
             continue
         total = int(comm.allreduce(int(holder[path[-1]]) if present else 0, op=mpi().SUM))
         if isinstance(holder, dict):
