@@ -102,7 +102,7 @@ def run_layer(
     }
     out["tpfa_1"]["keff_error"] = out["tpfa_1"]["keff"] / k_ref - 1.0
     for jitter in jitters:
-        cloud = case.cloud(jitter=jitter)
+        cloud = case.cloud(jitter=jitter, cells=False)
         problem = case.problem(cloud)
         cells = cloud.fields["face"] == -1
         # Cell particles are in the grid's order: their pressures are the cells'.
@@ -215,7 +215,7 @@ def run_full(path: str, schemes: list[str]) -> dict[str, Any]:
         "runs": [],
     }
     if schemes:
-        problem = case.problem()
+        problem = case.problem(case.cloud(cells=False))
         face = problem.cloud.fields["face"]
         for scheme in schemes:
             record: dict[str, Any] = {"scheme": scheme}

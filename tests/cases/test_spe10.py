@@ -27,7 +27,7 @@ def test_spe10_options_are_checked():
 
 def test_layer_boundary_conditions(spe10_file):
     case = get_case("spe10", path=str(spe10_file), layer=50)
-    cloud = case.cloud()
+    cloud = case.cloud(cells=False)
     problem = case.problem(cloud)
     face = cloud.fields["face"]
     assert np.array_equal(problem.dirichlet_mask, (face == 0) | (face == 1))
@@ -35,6 +35,21 @@ def test_layer_boundary_conditions(spe10_file):
     low = face[problem.dirichlet_mask] == SIDES.index("x-")
     assert np.array_equal(problem.dirichlet_values, np.where(low, 1.0, 0.0))
     assert cloud.n == 60 * 220 + 2 * (60 + 220)
+    # The default cloud carries the grid's cells and face particles on the Dirichlet sides only.
+    default = case.cloud()
+    assert default.cells is not None and default.n == 60 * 220 + 2 * 220
+    assert not case.problem(default).neumann_mask.any()
+
+
+@pytest.mark.parametrize("flow", ["x", "five-spot"])
+def test_the_default_is_the_two_point_reference(flow, spe10_file):
+    # auto takes voronoi on the grid's cells: the reference's matrix itself.
+    case = get_case("spe10", path=str(spe10_file), layer=50, flow=flow)
+    solution = anisph.solve(case.problem(), tol=1e-12)
+    assert solution.info["scheme"] == "voronoi"
+    cells = solution.cloud.fields["face"] == -1
+    reference = case.reference(tol=1e-12).pressure.ravel()
+    assert np.abs(solution.pressure[cells] - reference).max() < 1e-8
 
 
 def _keff(case, solution):
@@ -47,7 +62,7 @@ def _keff(case, solution):
 @pytest.mark.parametrize("layer", [1, 85])
 def test_brookshaw_layer_is_conservative_and_monotone(layer, spe10_file):
     case = get_case("spe10", path=str(spe10_file), layer=layer)
-    problem = case.problem()
+    problem = case.problem(case.cloud(cells=False))
     solution = anisph.solve(
         problem, scheme="brookshaw", neumann_rows="conservative", solver="direct"
     )
@@ -69,7 +84,7 @@ def test_brookshaw_layer_is_conservative_and_monotone(layer, spe10_file):
 
 def test_five_spot_well_rates_sum_to_zero(spe10_file):
     case = get_case("spe10", path=str(spe10_file), layer=36, flow="five-spot")
-    problem = case.problem()
+    problem = case.problem(case.cloud(cells=False))
     solution = anisph.solve(
         problem, scheme="brookshaw", neumann_rows="conservative", solver="direct"
     )

@@ -145,7 +145,9 @@ def test_a_converged_cycle_is_not_iterated_to_round_off():
     # The true residual decides after every restart cycle: a well-preconditioned solve stops
     # within its first cycle even at a tolerance near round-off.
     case = anisph.cases.get_case("seed")
-    seed = anisph.solve(case.problem(anisph.jitter(anisph.lattice((61, 61)), 0.3)), tol=1e-8)
+    seed = anisph.solve(
+        case.problem(anisph.jitter(anisph.lattice((61, 61)), 0.3)), scheme="full-moment", tol=1e-8
+    )
     A, b = seed.matrix, seed.rhs
     x, info = solve_linear(A, b, solver="amg", tol=1e-12)
     assert info["residual"] <= 1e-12 and not info["stalled"]

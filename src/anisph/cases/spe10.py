@@ -110,10 +110,18 @@ class Spe10Case(Case):
         axis = "xyz".index(self.flow)
         return (SIDES[2 * axis], SIDES[2 * axis + 1])
 
-    def cloud(self, jitter: float = 0.0, seed: int | None = 0) -> ParticleCloud:
-        """The grid's cloud: cell particles and face particles on every side (Dirichlet sides
-        carry the pressure drop, the others the no-flow rows)."""
-        return self.grid().cloud(jitter=jitter, seed=seed, faces="all")
+    def cloud(self, jitter: float = 0.0, seed: int | None = 0, cells: bool = True) -> ParticleCloud:
+        """The grid's cloud: cell particles and face particles.
+
+        With ``cells`` (the default) the cloud carries the grid's cells, so that voronoi (auto's
+        choice) is the grid's two-point flux approximation, the reference's matrix itself; face
+        particles sit on the Dirichlet sides only (no-flow sides need none). Without, face
+        particles sit on every side (the Dirichlet sides carry the pressure drop, the others the
+        no-flow rows): the cloud for the kernel schemes, whose rows next to a side need its
+        particles.
+        """
+        faces = (self._dirichlet_sides or "none") if cells else "all"
+        return self.grid().cloud(jitter=jitter, seed=seed, faces=faces, cells=cells)
 
     def well_cells(self) -> tuple[tuple[int, ...], tuple[int, ...]]:
         """1-based (i, j) of the injector and the producer of the five-spot."""
@@ -145,12 +153,11 @@ class Spe10Case(Case):
         inj, prod = self.well_masks(cloud)
         dirichlet = inj | prod
         values = np.where(inj[dirichlet], 1.0, 0.0)
-        return {
-            "dirichlet": values,
-            "dirichlet_on": dirichlet,
-            "neumann": 0.0,
-            "neumann_on": cloud.boundary & ~dirichlet,
-        }
+        out: dict[str, Any] = {"dirichlet": values, "dirichlet_on": dirichlet}
+        rest = cloud.boundary & ~dirichlet
+        if rest.any():
+            out.update(neumann=0.0, neumann_on=rest)
+        return out
 
     def problem(self, cloud: ParticleCloud | None = None) -> Problem:
         """The problem on the grid's ``cloud`` (default :meth:`cloud`)."""
