@@ -152,8 +152,9 @@ def solve_linear(
     elif reduced is not None:
         K, rhs_u, unknown = reduced
         # The hierarchy is built on K itself: a row-wise filter would make the preconditioner,
-        # and so CG, nonsymmetric.
-        x_u, info = _amg(K, rhs_u, 0.1 * tol, maxiter, "cg", K, monitor)
+        # and so CG, nonsymmetric. CG runs to 0.1 tol (_krylov) as the other methods do; the
+        # whole system's true residual is checked below.
+        x_u, info = _amg(K, rhs_u, tol, maxiter, "cg", K, monitor)
         info["reduced"] = int(unknown.sum())
         x = b.astype(np.float64, copy=True)
         x[unknown] = x_u
