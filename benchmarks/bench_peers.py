@@ -238,19 +238,21 @@ def table(rows: list[dict[str, Any]], ttas: list[tuple[str, dict[str, Any]]]) ->
             f"{fmt(r.get('P1'))} | {fmt(r.get('P2'))} |"
         )
     for label, tta in ttas:
-        times = tta["time_to_target"]
-
-        def seconds(key: str, tta: dict[str, Any] = tta, times: dict = times) -> str:
-            if times[key] is None:
-                return "—"
-            return f"{times[key]:.3g} s" + (" (extrapolated)" if tta["extrapolated"][key] else "")
-
         ratios = ", ".join(f"{k} = {v:.3g}" for k, v in tta["ratios"].items()) or "—"
         lines.append(
             f"\nTime to e = {tta['target_error']:.2e} ({label}; log-log between sizes): "
-            f"anisph {seconds('anisph')}, P1 {seconds('P1')}, P2 {seconds('P2')}; ratio {ratios}"
+            f"anisph {seconds(tta, 'anisph')}, P1 {seconds(tta, 'P1')}, P2 {seconds(tta, 'P2')}; "
+            f"ratio {ratios}"
         )
     return "\n".join(lines)
+
+
+def seconds(tta: dict[str, Any], key: str) -> str:
+    """The time to the target of method ``key`` in a :func:`summary`, marked where extrapolated."""
+    time_ = tta["time_to_target"][key]
+    if time_ is None:
+        return "—"
+    return f"{time_:.3g} s" + (" (extrapolated)" if tta["extrapolated"][key] else "")
 
 
 def main(argv: list[str] | None = None) -> int:

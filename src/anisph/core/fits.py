@@ -129,10 +129,7 @@ def _numpy_weights(
         rows_i = pairs.i[e0:e1]
         local = rows_i - lo
         cols = pairs.j[e0:e1]
-        h_rows = geometry.h if hp is None else hp[rows_i]
-        h_pair = geometry.h if hp is None else 0.5 * (hp[rows_i] + hp[cols])
-        omega = geometry.cloud.volumes[cols] * geometry.kernel.value(pairs.r[e0:e1], h_pair)
-        s = pairs.x[e0:e1] / (h_rows[:, None] if hp is not None else h_rows)
+        omega, s, h_rows = geometry.fit_terms(pairs, slice(e0, e1))
         phi = np.prod(s[:, None, :] ** expo[None, :, :], axis=2)
         block = hi - lo
         owner = sp.csr_matrix(
@@ -161,12 +158,11 @@ def _numpy_weights(
             sel = chosen == lv
             if sel.any():
                 rows[sel, :, :mq] = np.linalg.inv(normal[sel][:, :mq, :mq])[:, :k, :]
-        hr = h_rows if hp is not None else np.full(len(local), geometry.h)
         h_block = geometry.h if hp is None else hp[lo:hi]
         ell = np.zeros((block, k))
         t = tensors[lo:hi] if varying else np.broadcast_to(tensors[0], (block, dim, dim))
         if varying or gradient:
-            grad = np.einsum("paq,pq->pa", rows[local, :dim, :], phi) * (omega / hr)[:, None]
+            grad = np.einsum("paq,pq->pa", rows[local, :dim, :], phi) * (omega / h_rows)[:, None]
         if gradient:
             grads[e0:e1] = grad
         if varying:

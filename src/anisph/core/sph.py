@@ -470,12 +470,23 @@ class Geometry:
     ) -> tuple[NDArray[np.float64], list[NDArray[np.float64]], float | NDArray[np.float64]]:
         """V_J W_IJ, the monomials phi_IJ (k arrays of (P,)) and h_I per pair (or h), on
         ``pairs`` (which may not yet be :attr:`pairs`)."""
-        hp = self.h_particles
-        h_rows: float | NDArray[np.float64] = self.h if hp is None else hp[pairs.i]
-        h_pair = self.h if hp is None else 0.5 * (hp[pairs.i] + hp[pairs.j])
-        omega = self.cloud.volumes[pairs.j] * self.kernel.value(pairs.r, h_pair)
-        s = pairs.x / (h_rows[:, None] if isinstance(h_rows, np.ndarray) else h_rows)
+        omega, s, h_rows = self.fit_terms(pairs)
         return omega, quadratic_monomials(s), h_rows
+
+    def fit_terms(
+        self, pairs: Pairs, block: slice = slice(None)
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], float | NDArray[np.float64]]:
+        """The terms of the least-squares fits on the pairs ``block`` of ``pairs`` (which may not
+        yet be :attr:`pairs`): omega_IJ = V_J W(r_IJ, h_IJ), the offsets s = x_IJ / h_I (P, d)
+        and h_I per pair (or h itself): h_IJ = (h_I + h_J) / 2 with variable lengths, as the
+        compiled kernels' ``_pair_length``."""
+        hp = self.h_particles
+        i, j = pairs.i[block], pairs.j[block]
+        h_rows: float | NDArray[np.float64] = self.h if hp is None else hp[i]
+        h_pair = self.h if hp is None else 0.5 * (hp[i] + hp[j])
+        omega = self.cloud.volumes[j] * self.kernel.value(pairs.r[block], h_pair)
+        s = pairs.x[block] / (h_rows[:, None] if isinstance(h_rows, np.ndarray) else h_rows)
+        return omega, s, h_rows
 
     @cached_property
     def _fit(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
